@@ -1,0 +1,33 @@
+cmake_minimum_required(VERSION 3.10)
+project(pr2_perception)
+
+find_package(catkin REQUIRED COMPONENTS
+  message_generation
+  std_msgs
+  sensor_msgs
+  geometry_msgs
+)
+
+# The ROS-free library lives in src/pr2_perception; generated messages are merged into the same package.
+catkin_python_setup()
+
+add_message_files(FILES DetectedObject.msg DetectedObjectsArray.msg)
+add_service_files(FILES PickPlace.srv)
+generate_messages(DEPENDENCIES std_msgs sensor_msgs geometry_msgs)
+
+catkin_package(CATKIN_DEPENDS message_runtime std_msgs sensor_msgs geometry_msgs)
+
+file(GLOB PR2_PERCEPTION_SCRIPTS ${PROJECT_SOURCE_DIR}/scripts/*)
+catkin_install_python(PROGRAMS ${PR2_PERCEPTION_SCRIPTS}
+  DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+
+install(DIRECTORY launch config
+  DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+
+if(CATKIN_ENABLE_TESTING)
+  find_package(rostest REQUIRED)
+  file(GLOB PR2_PERCEPTION_ROSTESTS ${PROJECT_SOURCE_DIR}/test/integration/*.test)
+  foreach(T ${PR2_PERCEPTION_ROSTESTS})
+    add_rostest(${T})
+  endforeach()
+endif()

@@ -1,0 +1,1 @@
+DetectedObject[] objects

@@ -1,0 +1,8 @@
+# Used by catkin_python_setup(); do not run directly (catkin installs the package).
+from setuptools import setup
+from catkin_pkg.python_setup import generate_distutils_setup
+
+setup(**generate_distutils_setup(
+    packages=['pr2_perception', 'pr2_perception.backends', 'pr2_perception.ros'],
+    package_dir={'': 'src'},
+))

@@ -1,0 +1,77 @@
+"""Open3D backend (Debian's python3-open3d: 0.16 on Debian 12, 0.19 on Debian 13).
+
+Open3D's filters return indices natively (remove_statistical_outlier, segment_plane); Euclidean clustering is
+DBSCAN with min_points=1, where every point is a core point and clusters are the connected components of the
+tolerance graph, exactly PCL's EuclideanClusterExtraction.
+"""
+import numpy as np
+
+from .base import Backend, VoxelGridResult, numpy_passthrough_mask, numpy_voxel_grid, order_clusters, trace_voxels, xyz_of
+
+import open3d as o3d  # noqa: E402
+
+o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+
+
+def _cloud(xyz):
+    pcd = o3d.geometry.PointCloud()
+    pcd.points = o3d.utility.Vector3dVector(xyz.astype(np.float64))
+    return pcd
+
+
+class Open3dBackend(Backend):
+    name = "open3d"
+
+    def __init__(self, seed=0):
+        self.seed = seed
+
+    def statistical_outlier_mask(self, points, mean_k, std_dev_mul_thresh):
+        xyz = xyz_of(points)
+        mask = np.zeros(len(xyz), dtype=bool)
+        if len(xyz) <= mean_k:
+            mask[:] = True
+            return mask
+        _, kept = _cloud(xyz).remove_statistical_outlier(nb_neighbors=int(mean_k), std_ratio=float(std_dev_mul_thresh))
+        mask[np.asarray(kept, dtype=np.int64)] = True
+        return mask
+
+    def voxel_grid(self, points, leaf_size_m):
+        xyz = xyz_of(points)
+        pcd = _cloud(xyz)
+        centroids = np.asarray(pcd.voxel_down_sample(leaf_size_m).points)
+        # Open3D's voxel of a point: floor((p - (min_bound - leaf/2)) / leaf), in float64
+        origin = xyz.astype(np.float64).min(axis=0) - leaf_size_m * 0.5
+        in_cells = np.floor((xyz.astype(np.float64) - origin) / leaf_size_m).astype(np.int64)
+        out_cells = np.floor((centroids - origin) / leaf_size_m).astype(np.int64)
+        point_voxel = trace_voxels(in_cells, out_cells)
+        if point_voxel is None:
+            return numpy_voxel_grid(xyz, in_cells)
+        return VoxelGridResult(centroids.astype(np.float32), point_voxel)
+
+    def passthrough_mask(self, points, axis, min_m, max_m):
+        # Open3D has no single-axis passthrough (crop() needs a full box); a mask is the same operation
+        return numpy_passthrough_mask(points, axis, min_m, max_m)
+
+    def segment_plane(self, points, distance_threshold_m, max_iterations):
+        xyz = xyz_of(points)
+        if len(xyz) < 3:
+            return None, np.empty(0, dtype=np.int64)
+        if hasattr(o3d.utility, "random"):  # 0.16+: make RANSAC repeatable
+            o3d.utility.random.seed(self.seed)
+        plane, inliers = _cloud(xyz).segment_plane(
+            distance_threshold=float(distance_threshold_m), ransac_n=3, num_iterations=int(max_iterations))
+        plane = np.asarray(plane, dtype=np.float64)
+        norm = np.linalg.norm(plane[:3])
+        if not inliers or not np.isfinite(norm) or norm == 0:
+            return None, np.empty(0, dtype=np.int64)
+        return plane / norm, np.asarray(inliers, dtype=np.int64)
+
+    def euclidean_clusters(self, points, cluster_tolerance_m, min_cluster_size, max_cluster_size):
+        xyz = xyz_of(points)
+        if len(xyz) == 0:
+            return []
+        labels = np.asarray(_cloud(xyz).cluster_dbscan(eps=float(cluster_tolerance_m), min_points=1))
+        order = np.argsort(labels, kind="stable")
+        bounds = np.flatnonzero(np.diff(labels[order])) + 1
+        groups = np.split(order, bounds)
+        return order_clusters([g for g in groups if labels[g[0]] >= 0], min_cluster_size, max_cluster_size)

@@ -1,0 +1,150 @@
+"""The tabletop perception pipeline: filters -> RANSAC table plane -> Euclidean clusters (the seed's pcl_callback
+without ROS).
+
+Every stage keeps track of which input point each surviving point came from (``source``), so colour stays exact
+and tests can score clusters against ground truth. Bad input never raises out of run(): the result says why it
+is empty or partial (``result.reason``).
+"""
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from .backends import get_backend
+from .cloud import drop_nan_points
+from .config import PipelineConfig
+
+# stage name in result.stages/timings for each filter (the seed's topic names without "pcl_")
+STAGE_NAMES = {"outlier_removal": "noise_filtered", "voxel_grid": "downsampled", "passthrough": "passthrough"}
+_EMPTY = np.empty((0, 4), dtype=np.float32)
+
+
+@dataclass
+class PipelineResult:
+    clusters: List[np.ndarray] = field(default_factory=list)        # (M_i,4) float32 per object, largest first
+    cluster_sources: List[np.ndarray] = field(default_factory=list)  # per cluster: index into the input of each point
+    table: np.ndarray = field(default_factory=lambda: _EMPTY)
+    objects: np.ndarray = field(default_factory=lambda: _EMPTY)
+    plane: Optional[np.ndarray] = None                               # (a, b, c, d), unit normal, or None
+    stages: Dict[str, np.ndarray] = field(default_factory=dict)
+    timings: Dict[str, float] = field(default_factory=dict)
+    reason: Optional[str] = None                                     # why the result is empty or partial
+
+    @property
+    def ok(self):
+        return self.reason is None
+
+
+class _Stop(Exception):
+    """Internal: the cloud cannot go further; the message becomes result.reason."""
+
+
+class PerceptionPipeline:
+    """Runs the configured stages with one backend. Thread-compatible: run() keeps no state between calls."""
+
+    def __init__(self, config: Optional[PipelineConfig] = None, backend=None, logger=None):
+        self.config = (config or PipelineConfig()).validate()
+        self.backend = get_backend(backend or self.config.backend)
+        self.log = logger or logging.getLogger(__name__)
+
+    def run(self, points) -> PipelineResult:
+        result = PipelineResult()
+        started = time.perf_counter()
+        stage = "input"
+        try:
+            cloud, source = self._prepare(points)
+            for stage in self.config.filter_order:
+                tick = time.perf_counter()
+                cloud, source = getattr(self, "_" + stage)(cloud, source)
+                name = STAGE_NAMES[stage]
+                result.timings[name] = time.perf_counter() - tick
+                result.stages[name] = cloud
+                if len(cloud) == 0:
+                    raise _Stop(f"no points left after {stage}")
+            stage = "plane"
+            self._segment(cloud, source, result)
+        except _Stop as stop:
+            result.reason = str(stop)
+        except Exception as exc:  # a backend failure must not take the caller (a ROS node) down
+            result.reason = f"{stage} failed: {type(exc).__name__}: {exc}"
+            self.log.warning("perception pipeline: %s", result.reason)
+        result.timings["total"] = time.perf_counter() - started
+        return result
+
+    # --- stages: each takes and returns (cloud (N,4) float32, source (N,) int64) ---
+
+    def _prepare(self, points):
+        try:
+            cloud = np.asarray(points, dtype=np.float32)
+        except (TypeError, ValueError) as exc:
+            raise _Stop(f"input is not a numeric array: {exc}") from None
+        if cloud.ndim != 2 or cloud.shape[1] not in (3, 4):
+            raise _Stop(f"input must be (N,3) or (N,4) [x, y, z, rgb], got shape {cloud.shape}")
+        if cloud.shape[1] == 3:  # no colour channel: colour unknown
+            cloud = np.hstack([cloud, np.full((len(cloud), 1), np.nan, dtype=np.float32)])
+        if len(cloud) > self.config.max_input_points:
+            raise _Stop(f"cloud of {len(cloud)} points exceeds max_input_points ({self.config.max_input_points})")
+        finite = np.isfinite(cloud[:, :3]).all(axis=1)
+        source = np.flatnonzero(finite)
+        cloud = drop_nan_points(cloud)
+        if len(cloud) == 0:
+            raise _Stop("empty cloud (no finite points)")
+        return cloud, source
+
+    def _passthrough(self, cloud, source):
+        for limit in self.config.passthrough:
+            keep = self.backend.passthrough_mask(cloud, limit.axis, limit.min_m, limit.max_m)
+            cloud, source = cloud[keep], source[keep]
+            if len(cloud) == 0:
+                break
+        return cloud, source
+
+    def _voxel_grid(self, cloud, source):
+        cfg = self.config.voxel_grid
+        if not cfg.enabled:
+            return cloud, source
+        voxels = self.backend.voxel_grid(cloud, cfg.leaf_size_m)
+        n_voxels = len(voxels.centroids)
+        counts = np.bincount(voxels.point_voxel, minlength=n_voxels)
+        # one member per voxel (any one: numpy keeps the last write) carries colour and ground truth
+        member = np.empty(n_voxels, dtype=np.int64)
+        member[voxels.point_voxel] = np.arange(len(cloud))
+        keep = counts >= cfg.min_points_per_voxel
+        out = np.empty((int(keep.sum()), 4), dtype=np.float32)
+        out[:, :3] = voxels.centroids[keep]
+        out[:, 3] = cloud[member[keep], 3]
+        return out, source[member[keep]]
+
+    def _outlier_removal(self, cloud, source):
+        cfg = self.config.outlier_removal
+        if not cfg.enabled:
+            return cloud, source
+        keep = self.backend.statistical_outlier_mask(cloud, cfg.mean_k, cfg.std_dev_mul_thresh)
+        return cloud[keep], source[keep]
+
+    def _segment(self, cloud, source, result):
+        tick = time.perf_counter()
+        plane_cfg = self.config.plane
+        plane, inliers = self.backend.segment_plane(cloud, plane_cfg.distance_threshold_m, plane_cfg.max_iterations)
+        is_table = np.zeros(len(cloud), dtype=bool)
+        if plane is not None and len(inliers) >= plane_cfg.min_inliers:
+            is_table[inliers] = True
+            result.plane = plane
+        else:
+            result.reason = (f"no table plane found ({len(inliers)} inliers, "
+                             f"plane.min_inliers is {plane_cfg.min_inliers}); clustering all points")
+        result.table, result.objects = cloud[is_table], cloud[~is_table]
+        objects_source = source[~is_table]
+        result.stages["table"], result.stages["objects"] = result.table, result.objects
+        result.timings["plane"] = time.perf_counter() - tick
+
+        tick = time.perf_counter()
+        cfg = self.config.clustering
+        clusters = self.backend.euclidean_clusters(
+            result.objects, cfg.cluster_tolerance_m, cfg.min_cluster_size, cfg.max_cluster_size)
+        result.clusters = [result.objects[idx] for idx in clusters]
+        result.cluster_sources = [objects_source[idx] for idx in clusters]
+        result.stages["cluster"] = np.vstack(result.clusters) if clusters else _EMPTY
+        result.timings["clustering"] = time.perf_counter() - tick

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Build the catkin workspace .ws/ whose src/pr2_perception is a link to this checkout (the repository is the package).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$(pwd)
+WS=${WS:-.ws}
+VENV=${VENV:-.venv}
+mkdir -p "$WS/src"
+ln -sfn "$ROOT" "$WS/src/pr2_perception"
+set +u; source /opt/ros/*/setup.bash 2>/dev/null || true; set -u
+cd "$WS"
+# The venv's python (Debian's 3.x plus PyPI extras) generates the messages and is the interpreter of the node relays.
+catkin_make -DPYTHON_EXECUTABLE="$ROOT/$VENV/bin/python3" -DCATKIN_ENABLE_TESTING=ON >"$ROOT/$WS/build.log" 2>&1 \
+  || { tail -n 40 "$ROOT/$WS/build.log"; echo "[build] catkin_make failed (log: $WS/build.log)"; exit 1; }
+echo "[build] workspace built: $WS/devel"
