@@ -9,7 +9,8 @@ mkdir -p "$WS/src"
 ln -sfn "$ROOT" "$WS/src/pr2_perception"
 set +u; source /opt/ros/*/setup.bash 2>/dev/null || true; set -u
 cd "$WS"
+# --force-cmake: scripts/ and test/*.test are globbed at configure time, so new files need a fresh configure.
 # The venv's python (Debian's 3.x plus PyPI extras) generates the messages and is the interpreter of the node relays.
-catkin_make -DPYTHON_EXECUTABLE="$ROOT/$VENV/bin/python3" -DCATKIN_ENABLE_TESTING=ON >"$ROOT/$WS/build.log" 2>&1 \
+catkin_make --force-cmake -DPYTHON_EXECUTABLE="$ROOT/$VENV/bin/python3" -DCATKIN_ENABLE_TESTING=ON >"$ROOT/$WS/build.log" 2>&1 \
   || { tail -n 40 "$ROOT/$WS/build.log"; echo "[build] catkin_make failed (log: $WS/build.log)"; exit 1; }
 echo "[build] workspace built: $WS/devel"
