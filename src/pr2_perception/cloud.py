@@ -83,7 +83,10 @@ def _structured_dtype(msg):
         names.append(field.name)
         formats.append(base if count == 1 else (base, (count,)))
         offsets.append(field.offset)
-    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": msg.point_step})
+    try:
+        return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": msg.point_step})
+    except ValueError as exc:  # a field past point_step, a repeated field name: a layout we cannot read
+        raise CloudFormatError(f"cloud fields {names} do not fit a {msg.point_step}-byte point: {exc}") from None
 
 
 def cloud_msg_to_array(msg, remove_nans=True):

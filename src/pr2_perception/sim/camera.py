@@ -1,0 +1,132 @@
+"""RGBD camera for the pybullet world: render RGB + depth + segmentation with TinyRenderer and back-project to an
+XYZRGB cloud in the world frame, with the original RoboND noise model on top.
+
+Back-projection inverts pybullet's own projection and view matrices (rather than re-deriving intrinsics) at the
+point where TinyRenderer actually samples each pixel. Measured here, that is NOT the pixel centre: TinyRenderer
+rasterises bottom-up and samples pixel (u, v) at its lower-left corner, NDC (2u/W - 1, 2(H-1-v)/H - 1). With the
+centre convention (u+0.5, v+0.5) a flat table at 1 m comes out tilted by ~1 mm, a wall seen at an angle shifted by
+~2 mm; with the measured one both are exact to < 1 um (test_sim_camera checks this).
+"""
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+import pybullet as p
+
+from ..cloud import pack_rgb
+from ..synthetic import add_sensor_noise
+
+NOISE_BODY = -1        # ground-truth body of a noise point
+_SEG_BODY_MASK = (1 << 24) - 1
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    width: int = 640
+    height: int = 480
+    hfov_rad: float = 1.5
+    min_depth_m: float = 0.5      # the original's depth clip
+    max_depth_m: float = 4.5
+    near_m: float = 0.1           # GL clip planes, just outside the depth clip
+    far_m: float = 5.0
+    noise: bool = True
+    noise_leaf_m: float = 0.02
+    noise_sigma_m: float = 0.025
+
+    @property
+    def vfov_rad(self):
+        return 2.0 * math.atan(math.tan(self.hfov_rad / 2.0) * self.height / self.width)
+
+    def validate(self):
+        if self.width <= 0 or self.height <= 0:
+            raise ValueError(f"camera width/height must be > 0, got {self.width}x{self.height}")
+        if not 0 < self.hfov_rad < math.pi:
+            raise ValueError(f"camera hfov_rad must be in (0, pi), got {self.hfov_rad}")
+        if not 0 < self.near_m < self.min_depth_m < self.max_depth_m < self.far_m:
+            raise ValueError("camera needs 0 < near_m < min_depth_m < max_depth_m < far_m")
+        return self
+
+
+@dataclass
+class RgbdFrame:
+    points: np.ndarray            # (N,4) float32 world-frame [x, y, z, rgb]
+    body: np.ndarray              # (N,) int32 ground truth: pybullet body id per point, NOISE_BODY for noise
+    link: np.ndarray              # (N,) int32 link index per point (-1: base link or noise)
+    rgb: np.ndarray               # (H,W,3) uint8 image
+    depth_m: np.ndarray           # (H,W) float32 depth along the optical axis, NaN where nothing/clipped
+    segmentation: np.ndarray      # (H,W) int32 body id per pixel, -1 for background
+    camera_position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    camera_orientation: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 0.0, 1.0]))
+
+
+class RgbdCamera:
+    """Renders from a pose whose +x is the viewing direction and +z is up (ROS body convention)."""
+
+    def __init__(self, config: Optional[CameraConfig] = None):
+        self.config = (config or CameraConfig()).validate()
+        c = self.config
+        self.projection = p.computeProjectionMatrixFOV(
+            fov=math.degrees(c.vfov_rad), aspect=c.width / c.height, nearVal=c.near_m, farVal=c.far_m)
+        # NDC of the points TinyRenderer samples (row-major, v down; see the module docstring)
+        xs = np.arange(c.width) / c.width * 2.0 - 1.0
+        ys = (c.height - 1 - np.arange(c.height)) / c.height * 2.0 - 1.0
+        self._ndc_x, self._ndc_y = np.meshgrid(xs, ys)
+
+    def view_matrix(self, position, orientation):
+        rot = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
+        forward, up = rot[:, 0], rot[:, 2]
+        eye = np.asarray(position, dtype=np.float64)
+        return p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist())
+
+    def render(self, client, position, orientation, rng=None) -> RgbdFrame:
+        """One frame from the given camera pose. rng (numpy Generator) draws the noise when config.noise is on."""
+        c = self.config
+        view = self.view_matrix(position, orientation)
+        _, _, rgba, zbuf, seg = p.getCameraImage(
+            c.width, c.height, viewMatrix=view, projectionMatrix=self.projection,
+            renderer=p.ER_TINY_RENDERER, flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
+            physicsClientId=client)
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4)[:, :, :3]
+        zbuf = np.asarray(zbuf, dtype=np.float64).reshape(c.height, c.width)
+        seg = np.asarray(seg, dtype=np.int64).reshape(c.height, c.width)
+
+        # OpenGL depth buffer -> distance along the optical axis
+        near, far = c.near_m, c.far_m
+        depth = far * near / (far - (far - near) * zbuf)
+        valid = (seg >= 0) & (depth >= c.min_depth_m) & (depth <= c.max_depth_m)
+
+        # unproject the pixel centres through inverse(projection @ view) (pybullet matrices are column-major)
+        proj = np.asarray(self.projection).reshape(4, 4).T
+        view_m = np.asarray(view).reshape(4, 4).T
+        inv = np.linalg.inv(proj @ view_m)
+        ndc = np.stack([self._ndc_x[valid], self._ndc_y[valid], 2.0 * zbuf[valid] - 1.0,
+                        np.ones(int(valid.sum()))])
+        world = inv @ ndc
+        xyz = (world[:3] / world[3]).T
+
+        body = np.where(seg >= 0, seg & _SEG_BODY_MASK, -1)
+        link = np.where(seg >= 0, (seg >> 24) - 1, -1)
+        points = np.empty((len(xyz), 4), dtype=np.float32)
+        points[:, :3] = xyz
+        points[:, 3] = pack_rgb(rgb[valid])
+        frame = RgbdFrame(points=points, body=body[valid].astype(np.int32), link=link[valid].astype(np.int32),
+                          rgb=rgb.copy(), depth_m=np.where(valid, depth, np.nan).astype(np.float32),
+                          segmentation=body.astype(np.int32),
+                          camera_position=np.asarray(position, dtype=np.float64),
+                          camera_orientation=np.asarray(orientation, dtype=np.float64))
+        if c.noise:
+            frame = add_noise(frame, c.noise_leaf_m, c.noise_sigma_m, rng or np.random.default_rng())
+        return frame
+
+
+def add_noise(frame: RgbdFrame, leaf_m, sigma_m, rng) -> RgbdFrame:
+    """The original noise model on a clean frame: noisy voxel centroids concatenated with the clean cloud; the
+    noise points' ground truth is NOISE_BODY."""
+    noisy, is_noise = add_sensor_noise(frame.points, leaf_m, sigma_m, rng)
+    n_noise = int(is_noise.sum())
+    pad = np.full(n_noise, NOISE_BODY, dtype=np.int32)
+    return RgbdFrame(points=noisy, body=np.concatenate([pad, frame.body]),
+                     link=np.concatenate([np.full(n_noise, -1, dtype=np.int32), frame.link]),
+                     rgb=frame.rgb, depth_m=frame.depth_m, segmentation=frame.segmentation,
+                     camera_position=frame.camera_position, camera_orientation=frame.camera_orientation)

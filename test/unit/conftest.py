@@ -1,0 +1,199 @@
+"""Shared fixtures for the pr2_perception unit tests.
+
+Expensive things (rendered frames, pipeline runs) are session-scoped and cached, so the whole suite renders each
+frame once and runs each (config, backend, frame) combination once.
+"""
+import os
+
+# Open3D/PCL parallel loops are only repeatable single-threaded; must be set before either library is imported.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from pr2_perception.backends import BackendUnavailable, get_backend  # noqa: E402
+from pr2_perception.config import PipelineConfig  # noqa: E402
+from pr2_perception.pipeline import PerceptionPipeline  # noqa: E402
+from pr2_perception.synthetic import Box, Cylinder, render_tabletop  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_CONFIG = REPO / "config" / "perception.yaml"
+SEED_CONFIG = REPO / "config" / "perception_seed.yaml"
+
+BACKEND_NAMES = ("pcl", "open3d")
+DEFAULT_SEED = 0
+
+
+def boxes_and_cylinders():
+    """Second layout: 3 boxes + 2 cylinders, at least 10 cm apart, all inside the table top and passthrough."""
+    return [
+        Box("box_a", 0.45, -0.25, (0.08, 0.10, 0.12), 0.3, (200, 40, 40), (250, 250, 250)),
+        Box("box_b", 0.72, -0.12, (0.12, 0.07, 0.06), -0.5, (40, 90, 200), (250, 250, 250)),
+        Box("box_c", 0.47, 0.27, (0.06, 0.06, 0.18), 0.0, (30, 140, 60), (240, 210, 40)),
+        Cylinder("cyl_d", 0.73, 0.25, 0.035, 0.10, (250, 130, 20), (245, 245, 245)),
+        Cylinder("cyl_e", 0.52, 0.02, 0.03, 0.15, (120, 40, 150), (245, 245, 245)),
+    ]
+
+
+# name -> render_tabletop kwargs. "default-s<k>": the default (RoboND scene 2) layout with noise seed k.
+FRAME_SPECS = {
+    "default-s0": dict(seed=0),
+    "default-s1": dict(seed=1),
+    "default-s2": dict(seed=2),
+    "clean": dict(noise=False),
+    "boxcyl-s7": dict(objects=boxes_and_cylinders(), seed=7),
+}
+_FRAMES = {}
+
+
+def get_frame(name):
+    """Session-cached synthetic frame by FRAME_SPECS name."""
+    if name not in _FRAMES:
+        _FRAMES[name] = render_tabletop(**FRAME_SPECS[name])
+    return _FRAMES[name]
+
+
+@pytest.fixture(scope="session")
+def default_frame():
+    """The default noisy frame (RoboND scene-2 layout, original noise model, seed 0)."""
+    return get_frame(f"default-s{DEFAULT_SEED}")
+
+
+@pytest.fixture(scope="session")
+def clean_frame():
+    """The default layout without sensor noise."""
+    return get_frame("clean")
+
+
+@pytest.fixture(scope="session")
+def frame_by_name():
+    return get_frame
+
+
+@pytest.fixture(scope="session")
+def default_config():
+    return PipelineConfig.from_yaml(DEFAULT_CONFIG)
+
+
+@pytest.fixture(scope="session")
+def seed_config():
+    return PipelineConfig.from_yaml(SEED_CONFIG)
+
+
+def _load_backend(name):
+    try:
+        return get_backend(name)
+    except BackendUnavailable as exc:
+        hint = " (Debian 13 ships no python3-pcl)" if name == "pcl" else ""
+        pytest.skip(f"backend {name!r} not importable here{hint}: {exc}")
+
+
+@pytest.fixture(scope="session", params=BACKEND_NAMES)
+def backend(request):
+    """A Backend instance, once per backend; skips (does not fail) when its library is missing."""
+    return _load_backend(request.param)
+
+
+@pytest.fixture(scope="session")
+def load_backend():
+    """load_backend(name) -> Backend, or skip with the reason."""
+    return _load_backend
+
+
+# --- running the pipeline with ground-truth tracing ---
+
+class _PlaneRecorder:
+    """Delegating backend wrapper that remembers the last plane inliers (the pipeline does not expose them)."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.name = inner.name
+        self.inliers = None
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def segment_plane(self, *args, **kwargs):
+        plane, inliers = self.inner.segment_plane(*args, **kwargs)
+        self.inliers = inliers
+        return plane, inliers
+
+
+class _TracingPipeline(PerceptionPipeline):
+    """Records the cloud and source indices handed to plane segmentation, so tests can label the objects stage."""
+
+    def _segment(self, cloud, source, result):
+        self.seg_cloud, self.seg_source = cloud, source
+        super()._segment(cloud, source, result)
+
+
+@dataclass
+class TracedRun:
+    result: object               # PipelineResult
+    objects_source: np.ndarray   # (len(result.objects),) index into the input of each objects-stage point (or None)
+
+
+def run_traced(config, backend, points):
+    """Run the pipeline; also recover the input index of every objects-stage point."""
+    pipeline = _TracingPipeline(config, backend=backend)
+    recorder = _PlaneRecorder(pipeline.backend)
+    pipeline.backend = recorder
+    result = pipeline.run(points)
+    if not hasattr(pipeline, "seg_source"):
+        return TracedRun(result, None)
+    is_table = np.zeros(len(pipeline.seg_cloud), dtype=bool)
+    if result.plane is not None:
+        is_table[recorder.inliers] = True
+    objects_source = pipeline.seg_source[~is_table]
+    # cross-check the reconstruction against what the pipeline reported
+    assert np.array_equal(pipeline.seg_cloud[~is_table], result.objects, equal_nan=True)
+    return TracedRun(result, objects_source)
+
+
+_RUNS = {}
+
+
+@pytest.fixture(scope="session")
+def traced_run():
+    """traced_run(config_path, backend, frame_name) -> TracedRun, cached for the session."""
+
+    def run(config_path, backend, frame_name):
+        key = (str(config_path), backend.name, frame_name)
+        if key not in _RUNS:
+            _RUNS[key] = run_traced(PipelineConfig.from_yaml(config_path), backend, get_frame(frame_name).points)
+        return _RUNS[key]
+
+    return run
+
+
+# --- scoring clusters against ground truth ---
+
+@dataclass
+class ClusterScore:
+    label: int            # majority source label of the cluster's points (objects are 1..K)
+    purity: float         # share of the cluster's points whose source label is `label`
+    size: int
+    centroid: np.ndarray  # mean xyz (float64) of the cluster's points
+    label_counts: dict    # source label -> number of the cluster's points
+
+
+def score_clusters(result, frame):
+    """One ClusterScore per cluster of `result`, scored against `frame.labels` through result.cluster_sources."""
+    scores = []
+    for pts, src in zip(result.clusters, result.cluster_sources):
+        assert len(pts) == len(src)
+        labels, counts = np.unique(frame.labels[src], return_counts=True)
+        best = int(np.argmax(counts))
+        scores.append(ClusterScore(
+            label=int(labels[best]), purity=float(counts[best]) / len(src), size=len(src),
+            centroid=pts[:, :3].astype(np.float64).mean(axis=0),
+            label_counts=dict(zip(labels.tolist(), counts.tolist()))))
+    return scores
+
+
+@pytest.fixture(scope="session")
+def scorer():
+    return score_clusters
