@@ -37,6 +37,12 @@ else
   log "apt: all Debian packages present"
 fi
 
+# roslaunch/rostest resolve the name "localhost" for the local machine; minimal images may lack /etc/hosts
+if ! getent hosts localhost >/dev/null 2>&1; then
+  log "hosts: 'localhost' does not resolve; adding '127.0.0.1 localhost' to /etc/hosts"
+  echo "127.0.0.1 localhost" | $SUDO tee -a /etc/hosts >/dev/null
+fi
+
 if [ ! -x "$VENV/bin/python" ]; then
   log "venv: creating $VENV from /usr/bin/python3 (--system-site-packages)"
   /usr/bin/python3 -m venv --system-site-packages "$VENV"
