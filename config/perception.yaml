@@ -11,10 +11,10 @@ voxel_grid:
   enabled: true
   leaf_size_m: 0.01
   min_points_per_voxel: 3
-outlier_removal:
-  enabled: true
-  mean_k: 10
-  std_dev_mul_thresh: 1.0
+outlier_removal:            # loose: the voxel minimum already removed the noise; this only trims stragglers,
+  enabled: true             # a tighter threshold eats object edges and pulls centroids off (measured)
+  mean_k: 20
+  std_dev_mul_thresh: 2.0
 plane:
   distance_threshold_m: 0.01
   max_iterations: 100

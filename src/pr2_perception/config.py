@@ -23,8 +23,8 @@ class OutlierRemovalConfig:
     """Statistical outlier removal: drop points whose mean distance to their mean_k neighbours is more than
     std_dev_mul_thresh standard deviations above the cloud's mean."""
     enabled: bool = True
-    mean_k: int = 10
-    std_dev_mul_thresh: float = 1.0
+    mean_k: int = 20
+    std_dev_mul_thresh: float = 2.0
 
     def validate(self, key):
         _check(self.mean_k >= 1, f"{key}.mean_k", self.mean_k, "must be >= 1")
@@ -37,7 +37,7 @@ class VoxelGridConfig:
     setMinimumPointsNumberPerVoxel): isolated noise points fall alone in a voxel, surfaces fill theirs."""
     enabled: bool = True
     leaf_size_m: float = 0.01
-    min_points_per_voxel: int = 1
+    min_points_per_voxel: int = 3
 
     def validate(self, key):
         _check(self.leaf_size_m > 0, f"{key}.leaf_size_m", self.leaf_size_m, "must be > 0")
@@ -115,8 +115,9 @@ class PipelineConfig:
     @classmethod
     def from_dict(cls, data: Optional[dict]):
         """Build from a plain dict (parsed YAML or rospy.get_param('~')); missing keys keep their defaults."""
-        data = dict(data or {})
-        _reject_unknown(data, cls, "")
+        data = {} if data is None else data
+        _reject_unknown(data, cls, "")  # also refuses a non-mapping, which dict() would mangle or raise on
+        data = dict(data)
         kwargs = {}
         for name, sub in (("outlier_removal", OutlierRemovalConfig), ("voxel_grid", VoxelGridConfig),
                           ("plane", PlaneConfig), ("clustering", ClusteringConfig)):
@@ -181,7 +182,9 @@ def _typed(cls, name, value, key):
             raise ConfigError(f"{key} = {value!r}: expected true or false")
         return value
     if kind is int:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+        if (isinstance(value, bool) or not isinstance(value, (int, float))
+                or (isinstance(value, float) and not math.isfinite(value))  # int() of inf/nan would raise
+                or int(value) != value):
             raise ConfigError(f"{key} = {value!r}: expected a whole number")
         return int(value)
     if kind is float:

@@ -74,6 +74,16 @@ def frame_by_name():
 
 
 @pytest.fixture(scope="session")
+def default_config_path():
+    return DEFAULT_CONFIG
+
+
+@pytest.fixture(scope="session")
+def seed_config_path():
+    return SEED_CONFIG
+
+
+@pytest.fixture(scope="session")
 def default_config():
     return PipelineConfig.from_yaml(DEFAULT_CONFIG)
 
@@ -105,31 +115,6 @@ def load_backend():
 
 # --- running the pipeline with ground-truth tracing ---
 
-class _PlaneRecorder:
-    """Delegating backend wrapper that remembers the last plane inliers (the pipeline does not expose them)."""
-
-    def __init__(self, inner):
-        self.inner = inner
-        self.name = inner.name
-        self.inliers = None
-
-    def __getattr__(self, name):
-        return getattr(self.inner, name)
-
-    def segment_plane(self, *args, **kwargs):
-        plane, inliers = self.inner.segment_plane(*args, **kwargs)
-        self.inliers = inliers
-        return plane, inliers
-
-
-class _TracingPipeline(PerceptionPipeline):
-    """Records the cloud and source indices handed to plane segmentation, so tests can label the objects stage."""
-
-    def _segment(self, cloud, source, result):
-        self.seg_cloud, self.seg_source = cloud, source
-        super()._segment(cloud, source, result)
-
-
 @dataclass
 class TracedRun:
     result: object               # PipelineResult
@@ -137,20 +122,9 @@ class TracedRun:
 
 
 def run_traced(config, backend, points):
-    """Run the pipeline; also recover the input index of every objects-stage point."""
-    pipeline = _TracingPipeline(config, backend=backend)
-    recorder = _PlaneRecorder(pipeline.backend)
-    pipeline.backend = recorder
-    result = pipeline.run(points)
-    if not hasattr(pipeline, "seg_source"):
-        return TracedRun(result, None)
-    is_table = np.zeros(len(pipeline.seg_cloud), dtype=bool)
-    if result.plane is not None:
-        is_table[recorder.inliers] = True
-    objects_source = pipeline.seg_source[~is_table]
-    # cross-check the reconstruction against what the pipeline reported
-    assert np.array_equal(pipeline.seg_cloud[~is_table], result.objects, equal_nan=True)
-    return TracedRun(result, objects_source)
+    """Run the pipeline; objects_source is the input index of every objects-stage point."""
+    result = PerceptionPipeline(config, backend=backend).run(points)
+    return TracedRun(result, result.stage_sources.get("objects"))
 
 
 _RUNS = {}
@@ -176,20 +150,20 @@ class ClusterScore:
     label: int            # majority source label of the cluster's points (objects are 1..K)
     purity: float         # share of the cluster's points whose source label is `label`
     size: int
-    centroid: np.ndarray  # mean xyz (float64) of the cluster's points
+    centroid: np.ndarray  # the pick centroid: mean xyz (float64) of the cluster's full-resolution points
     label_counts: dict    # source label -> number of the cluster's points
 
 
 def score_clusters(result, frame):
     """One ClusterScore per cluster of `result`, scored against `frame.labels` through result.cluster_sources."""
     scores = []
-    for pts, src in zip(result.clusters, result.cluster_sources):
+    for pts, src, centroid in zip(result.clusters, result.cluster_sources, result.centroids()):
         assert len(pts) == len(src)
         labels, counts = np.unique(frame.labels[src], return_counts=True)
         best = int(np.argmax(counts))
         scores.append(ClusterScore(
             label=int(labels[best]), purity=float(counts[best]) / len(src), size=len(src),
-            centroid=pts[:, :3].astype(np.float64).mean(axis=0),
+            centroid=centroid,
             label_counts=dict(zip(labels.tolist(), counts.tolist()))))
     return scores
 

@@ -36,17 +36,25 @@ class Open3dBackend(Backend):
         return mask
 
     def voxel_grid(self, points, leaf_size_m):
-        xyz = xyz_of(points)
-        pcd = _cloud(xyz)
-        centroids = np.asarray(pcd.voxel_down_sample(leaf_size_m).points)
-        # Open3D's voxel of a point: floor((p - (min_bound - leaf/2)) / leaf), in float64
-        origin = xyz.astype(np.float64).min(axis=0) - leaf_size_m * 0.5
-        in_cells = np.floor((xyz.astype(np.float64) - origin) / leaf_size_m).astype(np.int64)
+        xyz = xyz_of(points).astype(np.float64)
+        # Open3D's voxel of a point is floor((p - (min - leaf/2)) / leaf), so its grid moves with the cloud's minimum
+        # (which the sensor noise changes every frame). One sentinel point half a leaf below the leaf-aligned
+        # minimum pins the grid to multiples of the leaf, like PCL's, so both backends keep the same voxels; the
+        # sentinel sits alone in its voxel and is dropped again below.
+        sentinel = (np.floor(xyz.min(axis=0) / leaf_size_m) - 0.5) * leaf_size_m
+        with_sentinel = np.vstack([xyz, sentinel[None]])
+        centroids = np.asarray(_cloud(with_sentinel).voxel_down_sample(leaf_size_m).points)
+        origin = sentinel - leaf_size_m * 0.5
+        in_cells = np.floor((with_sentinel - origin) / leaf_size_m).astype(np.int64)
         out_cells = np.floor((centroids - origin) / leaf_size_m).astype(np.int64)
         point_voxel = trace_voxels(in_cells, out_cells)
         if point_voxel is None:
-            return numpy_voxel_grid(xyz, in_cells)
-        return VoxelGridResult(centroids.astype(np.float32), point_voxel)
+            return numpy_voxel_grid(xyz, in_cells[:-1])
+        sentinel_voxel = point_voxel[-1]
+        keep = np.arange(len(centroids)) != sentinel_voxel
+        point_voxel = point_voxel[:-1]
+        point_voxel -= point_voxel > sentinel_voxel  # close the gap the sentinel's voxel leaves
+        return VoxelGridResult(centroids[keep].astype(np.float32), point_voxel)
 
     def passthrough_mask(self, points, axis, min_m, max_m):
         # Open3D has no single-axis passthrough (crop() needs a full box); a mask is the same operation
@@ -64,7 +72,11 @@ class Open3dBackend(Backend):
         norm = np.linalg.norm(plane[:3])
         if not inliers or not np.isfinite(norm) or norm == 0:
             return None, np.empty(0, dtype=np.int64)
-        return plane / norm, np.asarray(inliers, dtype=np.int64)
+        plane = plane / norm
+        # Open3D picks the inliers with its best RANSAC sample, then returns a plane refitted to them; re-select the
+        # inliers with the returned plane so plane and inliers agree (PCL does the same with its refined model)
+        distance = np.abs(xyz.astype(np.float64) @ plane[:3] + plane[3])
+        return plane, np.flatnonzero(distance < distance_threshold_m).astype(np.int64)
 
     def euclidean_clusters(self, points, cluster_tolerance_m, min_cluster_size, max_cluster_size):
         xyz = xyz_of(points)

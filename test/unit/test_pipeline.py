@@ -1,0 +1,260 @@
+"""pr2_perception.pipeline: the full pipeline on synthetic frames scored against ground truth, and bad input.
+
+Frames (conftest.FRAME_SPECS): the default RoboND scene-2 layout with noise seeds 0, 1, 2, the same layout without
+noise, and a second layout of 3 boxes + 2 cylinders (seed 7). Each (config, backend, frame) runs once per session.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from pr2_perception.cloud import unpack_rgb
+from pr2_perception.config import PipelineConfig
+from pr2_perception.pipeline import PerceptionPipeline, PipelineResult
+from pr2_perception.synthetic import NOISE, TABLE_TOP_Z, object_surface_centroid
+
+
+NOISY_FRAMES = ["default-s0", "default-s1", "default-s2", "boxcyl-s7"]
+ALL_FRAMES = NOISY_FRAMES + ["clean"]
+N_OBJECTS = 5  # both layouts have 5 objects, labelled 1..5
+
+FILTER_STAGES = {"passthrough", "downsampled", "noise_filtered"}
+STAGES = FILTER_STAGES | {"table", "objects", "cluster"}
+# table/objects come out of the "plane" step and cluster out of "clustering": those are timed under the step's name
+TIMINGS = FILTER_STAGES | {"plane", "clustering", "total"}
+
+
+@pytest.fixture
+def run_default(traced_run, default_config_path, backend):
+    return lambda frame_name: traced_run(default_config_path, backend, frame_name)
+
+
+def _by_label(scores):
+    return {s.label: s for s in scores}
+
+
+# --- the default config on good frames ---
+
+@pytest.mark.parametrize("frame_name", ALL_FRAMES)
+def test_each_object_is_exactly_one_pure_cluster(run_default, frame_by_name, scorer, frame_name):
+    frame = frame_by_name(frame_name)
+    result = run_default(frame_name).result
+    assert result.reason is None
+    scores = scorer(result, frame)
+    labels = [s.label for s in scores]
+    summary = [(s.label, s.size, round(s.purity, 3)) for s in scores]
+    assert sorted(labels) == list(range(1, len(frame.objects) + 1)), f"cluster -> label not a bijection: {summary}"
+    for s in scores:
+        assert s.purity >= 0.98, f"{frame.objects[s.label - 1].name}: purity {s.purity:.3f} {s.label_counts}"
+    # clusters are largest first and every cluster point traces back to an input point of the same voxel
+    sizes = [len(c) for c in result.clusters]
+    assert sizes == sorted(sizes, reverse=True)
+    for pts, src in zip(result.clusters, result.cluster_sources):
+        assert src.dtype == np.int64 and len(np.unique(src)) == len(src)
+        gap = np.abs(pts[:, :3].astype(np.float64) - frame.points[src, :3]).max()
+        assert gap <= 0.01 + 1e-6  # a voxel centroid and one of its members: within one leaf per axis
+        np.testing.assert_array_equal(pts[:, 3].view(np.uint32), frame.points[src, 3].view(np.uint32))
+
+
+@pytest.mark.parametrize("frame_name", ALL_FRAMES)
+def test_table_plane(run_default, frame_name):
+    result = run_default(frame_name).result
+    plane = result.plane
+    assert plane is not None
+    normal = plane[:3]
+    assert np.linalg.norm(normal) == pytest.approx(1.0, abs=1e-9)
+    angle = math.degrees(math.acos(min(1.0, normal[2])))  # against +z: a downward normal fails
+    assert angle <= 1.0, f"table normal {normal} is {angle:.2f} deg from +z"
+    height = -plane[3] / plane[2]
+    assert abs(height - TABLE_TOP_Z) <= 0.003, height
+    assert len(result.table) >= PipelineConfig().plane.min_inliers
+
+
+@pytest.mark.parametrize("frame_name", NOISY_FRAMES)
+def test_objects_stage_is_free_of_noise(run_default, frame_by_name, frame_name):
+    """Measured on every noisy frame with both backends: 0 noise points among ~750-1350 objects-stage points
+    (min_points_per_voxel=3 drops the lone noise points). The bound leaves a wide margin."""
+    frame = frame_by_name(frame_name)
+    run = run_default(frame_name)
+    labels = frame.labels[run.objects_source]
+    assert len(labels) > 500
+    share = np.mean(labels == NOISE)
+    assert share <= 0.005, f"{share:.2%} of the objects stage is noise"
+    in_clusters = frame.labels[np.concatenate(run.result.cluster_sources)]
+    assert np.mean(in_clusters == NOISE) <= 0.005
+
+
+@pytest.mark.parametrize("frame_name", ALL_FRAMES)
+def test_stages_and_timings(run_default, frame_name):
+    result = run_default(frame_name).result
+    assert set(result.stages) == STAGES
+    assert set(result.timings) == TIMINGS
+    assert all(t >= 0 for t in result.timings.values())
+    assert result.timings["total"] >= sum(result.timings[k] for k in TIMINGS - {"total"}) * 0.99
+    # each stage only ever removes points; table + objects is the filtered cloud
+    n = {k: len(v) for k, v in result.stages.items()}
+    assert n["passthrough"] >= n["downsampled"] >= n["noise_filtered"] == n["table"] + n["objects"]
+    assert n["cluster"] == sum(len(c) for c in result.clusters) <= n["objects"]
+    assert all(v.shape[1:] == (4,) and v.dtype == np.float32 for v in result.stages.values())
+    np.testing.assert_array_equal(result.stages["table"], result.table)
+    np.testing.assert_array_equal(result.stages["objects"], result.objects)
+
+
+@pytest.mark.parametrize("label", range(1, N_OBJECTS + 1))
+@pytest.mark.parametrize("frame_name", NOISY_FRAMES)
+def test_cluster_centroid_within_1cm_of_surface_centroid(run_default, backend, frame_by_name, scorer, frame_name,
+                                                         label):
+    """The pick centroid (mean of the cluster's full-resolution points) against the mean of the object's clean
+    points; worst measured here 8.4 mm (biscuits: its lowest centimetre goes to the table plane)."""
+    frame = frame_by_name(frame_name)
+    scores = _by_label(scorer(run_default(frame_name).result, frame))
+    assert label in scores, f"no cluster for {frame.objects[label - 1].name}"
+    offset = np.linalg.norm(scores[label].centroid - object_surface_centroid(frame, label))
+    assert offset <= 0.01, f"{frame.objects[label - 1].name}: centroid {offset * 100:.2f} cm off"
+
+
+def test_full_resolution_clusters_match_their_members(run_default, frame_by_name):
+    frame = frame_by_name("default-s0")
+    result = run_default("default-s0").result
+    assert len(result.full_clusters) == len(result.cluster_members) == len(result.clusters)
+    for full, members, voxels in zip(result.full_clusters, result.cluster_members, result.clusters):
+        np.testing.assert_array_equal(full, frame.points[members])
+        assert len(full) > 5 * len(voxels)  # ~10 sensor points per 1 cm voxel on these surfaces
+        # share of noise points among them stays tiny (near-surface noise that shares a voxel with the object)
+        assert (frame.labels[members] == NOISE).mean() < 0.01
+    all_members = np.concatenate(result.cluster_members)
+    assert len(np.unique(all_members)) == len(all_members)  # no input point in two clusters
+
+
+# --- the seed write-up's config is worse ---
+
+def test_seed_config_merges_objects(traced_run, seed_config_path, backend, frame_by_name, scorer):
+    """Documents why the defaults differ: on the default frame the seed config (SOR first, 5 cm tolerance) puts soap
+    and glue in one cluster (measured: 336 soap + 117 glue + 15 noise points with python-pcl; 352 + 122 + 11 with
+    Open3D), so only 4 clusters come out for 5 objects."""
+    frame = frame_by_name("default-s0")
+    result = traced_run(seed_config_path, backend, "default-s0").result
+    scores = scorer(result, frame)
+    merged = []
+    for s in scores:
+        big = sorted(k for k, v in s.label_counts.items() if k >= 1 and v >= 0.10 * s.size)
+        if len(big) >= 2:
+            merged.append([frame.objects[k - 1].name for k in big])
+    assert merged, f"no merged cluster: {[s.label_counts for s in scores]}"
+    assert ["soap", "glue"] in merged
+    assert len(result.clusters) < len(frame.objects)
+    assert sorted(s.label for s in scores) != list(range(1, len(frame.objects) + 1))
+    # ... and it lets noise into the clusters, which the defaults do not
+    noise = sum(s.label_counts.get(NOISE, 0) for s in scores)
+    assert noise >= 20
+
+
+# --- bad input: never raises, says why ---
+
+@pytest.fixture
+def pipeline(default_config, backend):
+    return PerceptionPipeline(default_config, backend=backend)
+
+
+def _assert_refused(result, *words):
+    assert isinstance(result, PipelineResult)
+    assert result.reason, "reason not set"
+    assert not result.ok
+    for word in words:
+        assert word in result.reason, result.reason
+    assert result.clusters == [] and result.cluster_sources == []
+    assert "total" in result.timings
+
+
+BAD_INPUTS = {
+    "empty": (lambda: np.zeros((0, 4), dtype=np.float32), "empty cloud"),
+    "all-nan": (lambda: np.full((1000, 4), np.nan, dtype=np.float32), "no finite points"),
+    "inf-xyz": (lambda: np.full((10, 3), np.inf, dtype=np.float32), "no finite points"),
+    "single-point": (lambda: np.array([[0.6, 0.0, 0.7, 0.0]], dtype=np.float32), "no points left after"),
+    "shape-N5": (lambda: np.zeros((100, 5), dtype=np.float32), "(100, 5)"),
+    "one-dimensional": (lambda: np.zeros(4, dtype=np.float32), "shape"),
+    "strings": (lambda: ["a", "b", "c"], "not a numeric array"),
+    "ragged-list": (lambda: [[0.6, 0.0, 0.7], [0.6, 0.0]], "not a numeric array"),
+    "none": (lambda: None, "shape"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_INPUTS.values()), ids=list(BAD_INPUTS))
+def test_bad_input_sets_reason(pipeline, case):
+    make, words = case
+    _assert_refused(pipeline.run(make()), words)
+
+
+def test_xyz_only_cloud_works(pipeline, default_frame, scorer):
+    result = pipeline.run(default_frame.points[:, :3].copy())
+    assert result.reason is None
+    scores = scorer(result, default_frame)
+    assert sorted(s.label for s in scores) == list(range(1, len(default_frame.objects) + 1))
+    assert all(s.purity >= 0.98 for s in scores)
+    assert all(np.isnan(c[:, 3]).all() for c in result.clusters)
+    np.testing.assert_array_equal(unpack_rgb(result.clusters[0][:, 3]), 0)  # unknown colour reads as black
+
+
+def test_cloud_without_a_plane(pipeline):
+    rng = np.random.default_rng(10)
+    cube = np.column_stack([rng.uniform(0.3, 0.9, 20_000), rng.uniform(-0.4, 0.4, 20_000),
+                            rng.uniform(0.65, 1.05, 20_000)])
+    result = pipeline.run(cube)
+    assert isinstance(result, PipelineResult)
+    assert result.reason is not None or result.clusters
+    if result.reason:
+        assert "failed" not in result.reason, result.reason  # a stated reason, not a caught exception
+
+
+@pytest.fixture(scope="module")
+def two_million_points(default_frame):
+    rng = np.random.default_rng(11)
+    reps = -(-2_000_000 // len(default_frame.points))
+    big = np.tile(default_frame.points, (reps, 1))[:2_000_000].copy()
+    big[:, :3] += rng.normal(0.0, 0.002, size=(len(big), 3)).astype(np.float32)
+    return big
+
+
+def test_two_million_points_complete(pipeline, two_million_points):
+    result = pipeline.run(two_million_points)
+    assert isinstance(result, PipelineResult)
+    assert result.reason is None or "failed" not in result.reason, result.reason
+    assert len(result.stages["passthrough"]) > 300_000
+    assert result.timings["total"] < 20  # measured 0.2-0.8 s; only guards against a stall
+
+
+def test_above_max_input_points(default_frame, backend):
+    config = PipelineConfig.from_dict({"max_input_points": 1000})
+    _assert_refused(PerceptionPipeline(config, backend=backend).run(default_frame.points), "max_input_points")
+    # at the limit it runs
+    ok = PerceptionPipeline(config, backend=backend).run(default_frame.points[:1000])
+    assert "max_input_points" not in (ok.reason or "")
+
+
+def test_passthrough_removes_everything(default_frame, backend):
+    config = PipelineConfig.from_dict({"passthrough": [{"axis": "z", "min_m": 5.0, "max_m": 6.0}]})
+    result = PerceptionPipeline(config, backend=backend).run(default_frame.points)
+    _assert_refused(result)
+    assert result.reason == "no points left after passthrough"
+    assert len(result.stages["passthrough"]) == 0
+
+
+def test_backend_failure_becomes_reason(default_frame, default_config, backend, monkeypatch):
+    pipeline = PerceptionPipeline(default_config, backend=backend)
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("simulated library crash")
+
+    monkeypatch.setattr(pipeline.backend, "euclidean_clusters", boom)
+    result = pipeline.run(default_frame.points)
+    assert result.reason and "RuntimeError" in result.reason and "simulated library crash" in result.reason
+    assert result.plane is not None  # what succeeded before the failure is kept
+
+
+def test_run_is_deterministic(default_frame, default_config, backend):
+    a = PerceptionPipeline(default_config, backend=backend).run(default_frame.points)
+    b = PerceptionPipeline(default_config, backend=backend).run(default_frame.points)
+    assert len(a.clusters) == len(b.clusters)
+    for x, y in zip(a.cluster_sources, b.cluster_sources):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(a.plane, b.plane)
