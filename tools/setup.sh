@@ -63,7 +63,10 @@ stamp="$VENV/.requirements.sha"
 want=$(cat deps/requirements.txt "$constraints" | sha256sum | cut -d' ' -f1)
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
   log "pip: installing deps/requirements.txt into $VENV (constrained to Debian's numpy/scipy/scikit-learn)"
-  "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r deps/requirements.txt -c "$constraints"
+  # Where PyPI has no wheel (pybullet on Python 3.13) pip compiles from source; GCC 14 (Debian 13) makes
+  # pybullet's pointer-type warnings errors, so keep them warnings.
+  CFLAGS="${CFLAGS:-} -Wno-error=incompatible-pointer-types" \
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r deps/requirements.txt -c "$constraints"
   echo "$want" >"$stamp"
 else
   log "pip: requirements already installed"
