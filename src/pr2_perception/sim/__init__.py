@@ -1,0 +1,1 @@
+"""pybullet stand-in for the RoboND Gazebo world (ROS-free)."""
