@@ -12,7 +12,7 @@ find_package(catkin REQUIRED COMPONENTS
 catkin_python_setup()
 
 add_message_files(FILES DetectedObject.msg DetectedObjectsArray.msg)
-add_service_files(FILES PickPlace.srv)
+add_service_files(FILES PickPlace.srv SpawnModel.srv CaptureSample.srv DeleteModel.srv)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs geometry_msgs)
 
 catkin_package(CATKIN_DEPENDS message_runtime std_msgs sensor_msgs geometry_msgs)

@@ -3,6 +3,7 @@ from setuptools import setup
 from catkin_pkg.python_setup import generate_distutils_setup
 
 setup(**generate_distutils_setup(
-    packages=['pr2_perception', 'pr2_perception.backends', 'pr2_perception.ros'],
+    packages=['pr2_perception', 'pr2_perception.backends', 'pr2_perception.ros', 'pr2_perception.sim'],
+    package_data={'pr2_perception.sim': ['data/*.urdf']},
     package_dir={'': 'src'},
 ))
