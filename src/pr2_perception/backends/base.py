@@ -40,6 +40,17 @@ class Backend(ABC):
     def euclidean_clusters(self, points, cluster_tolerance_m, min_cluster_size, max_cluster_size):
         """List of int64 index arrays, one per cluster, sizes within [min, max], largest first."""
 
+    @abstractmethod
+    def estimate_normals(self, points, radius_m, max_nn, viewpoint):
+        """(N,3) float32 unit surface normals by PCA of each point's neighbourhood, flipped to face `viewpoint`.
+
+        The neighbourhood is every point within radius_m (PCL's setRadiusSearch, the seed's 0.03 m) when radius_m > 0,
+        else the max_nn nearest points (setKSearch): exactly one of the two must be set (the other None or 0), because
+        python-pcl cannot combine them (with both set its compute() prints an error and returns an empty cloud).
+        A point with fewer than 3 neighbours (itself included) gets a NaN normal, as PCL gives; every other normal n
+        at p satisfies dot(n, viewpoint - p) >= 0, as after PCL's flipNormalTowardsViewpoint.
+        """
+
 
 AXES = {"x": 0, "y": 1, "z": 2}
 

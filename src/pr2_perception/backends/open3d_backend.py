@@ -87,3 +87,25 @@ class Open3dBackend(Backend):
         bounds = np.flatnonzero(np.diff(labels[order])) + 1
         groups = np.split(order, bounds)
         return order_clusters([g for g in groups if labels[g[0]] >= 0], min_cluster_size, max_cluster_size)
+
+    def estimate_normals(self, points, radius_m, max_nn, viewpoint):
+        xyz = xyz_of(points)
+        radius_m, max_nn = float(radius_m or 0), int(max_nn or 0)
+        if (radius_m > 0) == (max_nn > 0):
+            raise ValueError(f"estimate_normals: set exactly one of radius_m ({radius_m}) and max_nn ({max_nn})")
+        if len(xyz) == 0:
+            return np.empty((0, 3), dtype=np.float32)
+        search = (o3d.geometry.KDTreeSearchParamRadius(radius_m) if radius_m > 0
+                  else o3d.geometry.KDTreeSearchParamKNN(max_nn))
+        pcd = _cloud(xyz)
+        # Open3D gives a point with < 3 neighbours the identity covariance and then an arbitrary normal, where PCL
+        # gives NaN; estimating the covariances first shows which points those are, and estimate_normals reuses
+        # them (it skips its own search when the cloud has covariances), so this costs no second search
+        pcd.estimate_covariances(search)
+        covariances = np.asarray(pcd.covariances)
+        pcd.estimate_normals(search)
+        normals = np.asarray(pcd.normals, dtype=np.float64)
+        normals[(covariances == np.eye(3)).all(axis=(1, 2))] = np.nan
+        towards = np.asarray(viewpoint, dtype=np.float64)[None, :] - xyz
+        normals[np.einsum("ij,ij->i", normals, towards) < 0] *= -1
+        return normals.astype(np.float32)

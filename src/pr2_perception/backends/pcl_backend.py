@@ -96,3 +96,24 @@ class PclBackend(Backend):
         ec.set_MaxClusterSize(int(max_cluster_size))
         ec.set_SearchMethod(cloud.make_kdtree())
         return order_clusters(ec.Extract(), min_cluster_size, max_cluster_size)
+
+    def estimate_normals(self, points, radius_m, max_nn, viewpoint):
+        xyz = xyz_of(points)
+        radius_m, max_nn = float(radius_m or 0), int(max_nn or 0)
+        if (radius_m > 0) == (max_nn > 0):
+            raise ValueError(f"estimate_normals: set exactly one of radius_m ({radius_m}) and max_nn ({max_nn})")
+        if len(xyz) == 0:
+            return np.empty((0, 3), dtype=np.float32)
+        ne = pcl.PointCloud(xyz).make_NormalEstimation()
+        if radius_m > 0:
+            ne.set_RadiusSearch(radius_m)
+        else:
+            ne.set_KSearch(max_nn)
+        # columns normal_x, normal_y, normal_z, curvature; NaN where a point has fewer than 3 neighbours
+        normals = ne.compute().to_array()[:, :3]
+        if len(normals) != len(xyz):
+            raise RuntimeError(f"python-pcl NormalEstimation returned {len(normals)} normals for {len(xyz)} points")
+        # python-pcl exposes no setViewPoint (PCL flips towards the origin): flip towards `viewpoint` here
+        towards = np.asarray(viewpoint, dtype=np.float32)[None, :] - xyz
+        normals[np.einsum("ij,ij->i", normals, towards) < 0] *= -1
+        return normals
