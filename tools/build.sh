@@ -5,8 +5,16 @@ cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 WS=${WS:-.ws}
 VENV=${VENV:-.venv}
-mkdir -p "$WS/src"
-ln -sfn "$ROOT" "$WS/src/pr2_perception"
+# The package folder links each top-level entry of the checkout, not the checkout itself: a link to the checkout
+# would put .ws inside its own package and send rosrun's `find -L` round a loop (and onto build/ copies).
+PKG="$WS/src/pr2_perception"
+[ -L "$PKG" ] && rm "$PKG"
+mkdir -p "$PKG"
+find "$PKG" -maxdepth 1 -type l -delete
+for entry in "$ROOT"/* "$ROOT"/.ci; do
+  case "$(basename "$entry")" in results|__pycache__) continue ;; esac
+  ln -sfn "$entry" "$PKG/$(basename "$entry")"
+done
 set +u; source /opt/ros/*/setup.bash 2>/dev/null || true; set -u
 cd "$WS"
 # --force-cmake: scripts/ and test/*.test are globbed at configure time, so new files need a fresh configure.

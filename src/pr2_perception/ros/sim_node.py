@@ -6,6 +6,7 @@ Publishes /pr2/world/points (world frame), /camera/rgb/image_raw, TF (world -> b
 call into the simulator holds one lock; callbacks only store what they received.
 """
 import math
+import os
 import sys
 import threading
 from dataclasses import dataclass
@@ -53,6 +54,8 @@ class SimNodeConfig:
                   seed=int(rospy.get_param("~seed", d.seed)))
         if cfg.rate <= 0:
             raise ValueError(f"~rate must be > 0, got {cfg.rate}")
+        if cfg.models_dir and not os.path.isdir(cfg.models_dir):
+            raise ValueError(f"~models_dir {cfg.models_dir!r} is not a folder")
         return cfg
 
 
