@@ -53,6 +53,7 @@ class RgbdFrame:
     points: np.ndarray            # (N,4) float32 world-frame [x, y, z, rgb]
     body: np.ndarray              # (N,) int32 ground truth: pybullet body id per point, NOISE_BODY for noise
     link: np.ndarray              # (N,) int32 link index per point (-1: base link or noise)
+    pixel: np.ndarray             # (N,) int64 flat pixel index (v * width + u) per point, -1 for noise
     rgb: np.ndarray               # (H,W,3) uint8 image
     depth_m: np.ndarray           # (H,W) float32 depth along the optical axis, NaN where nothing/clipped
     segmentation: np.ndarray      # (H,W) int32 body id per pixel, -1 for background
@@ -96,7 +97,7 @@ class RgbdCamera:
         depth = far * near / (far - (far - near) * zbuf)
         valid = (seg >= 0) & (depth >= c.min_depth_m) & (depth <= c.max_depth_m)
 
-        # unproject the pixel centres through inverse(projection @ view) (pybullet matrices are column-major)
+        # unproject the sampled points through inverse(projection @ view) (pybullet matrices are column-major)
         proj = np.asarray(self.projection).reshape(4, 4).T
         view_m = np.asarray(view).reshape(4, 4).T
         inv = np.linalg.inv(proj @ view_m)
@@ -111,6 +112,7 @@ class RgbdCamera:
         points[:, :3] = xyz
         points[:, 3] = pack_rgb(rgb[valid])
         frame = RgbdFrame(points=points, body=body[valid].astype(np.int32), link=link[valid].astype(np.int32),
+                          pixel=np.flatnonzero(valid).astype(np.int64),
                           rgb=rgb.copy(), depth_m=np.where(valid, depth, np.nan).astype(np.float32),
                           segmentation=body.astype(np.int32),
                           camera_position=np.asarray(position, dtype=np.float64),
@@ -128,5 +130,6 @@ def add_noise(frame: RgbdFrame, leaf_m, sigma_m, rng) -> RgbdFrame:
     pad = np.full(n_noise, NOISE_BODY, dtype=np.int32)
     return RgbdFrame(points=noisy, body=np.concatenate([pad, frame.body]),
                      link=np.concatenate([np.full(n_noise, -1, dtype=np.int32), frame.link]),
+                     pixel=np.concatenate([np.full(n_noise, -1, dtype=np.int64), frame.pixel]),
                      rgb=frame.rgb, depth_m=frame.depth_m, segmentation=frame.segmentation,
                      camera_position=frame.camera_position, camera_orientation=frame.camera_orientation)
