@@ -4,10 +4,12 @@ WS    := .ws
 VENV  := .venv
 PKG_FILES := package.xml CMakeLists.txt setup.py $(wildcard msg/*.msg srv/*.srv scripts/* test/integration/*.test)
 
-.PHONY: all setup build demo test unit bench clean help
+.PHONY: all setup build demo pipeline-demo test unit bench clean help
 
 help:
-	@echo "make demo   - install what is missing, build, run the pipeline on a synthetic tabletop frame"
+	@echo "make demo   - install what is missing, build, train if no model, run scenes 1-3 through ROS, score them"
+	@echo "             (MODEL=, MODELS_DIR=, CAPTURES=, SCENES=, RESULTS=)"
+	@echo "make pipeline-demo - the pipeline alone on a synthetic tabletop frame"
 	@echo "make test   - install what is missing, build, run every test (unit + rostest)"
 	@echo "make bench  - pipeline benchmark table (both backends)"
 	@echo "make setup  - only install dependencies (apt, venv);  make build - only build the workspace"
@@ -22,6 +24,10 @@ $(WS)/devel/.built: $(PKG_FILES) | setup
 build: setup $(WS)/devel/.built
 
 demo: build
+	@bash tools/demo.sh
+
+# the foundation's demo: the pipeline alone on a synthetic frame, no simulator or ROS
+pipeline-demo: build
 	@source tools/env.sh && python3 scripts/run_pipeline $(DEMO_ARGS)
 
 test: build

@@ -8,6 +8,13 @@
   <arg name="width" default="640"/>
   <arg name="height" default="480"/>
   <arg name="seed" default="0"/>
+  <!-- perception: off unless a trained model is given (rosrun pr2_perception train_svm.py) -->
+  <arg name="model" default=""/>
+  <arg name="perception" default="$(eval model != '')"/>
+  <arg name="output_dir" default="."/>
+  <arg name="execute" default="false"/>
+  <arg name="backend" default="auto"/>
+  <arg name="min_confidence" default="0.6"/>
 
   <rosparam command="load" file="$(find pr2_perception)/config/pick_list_$(arg scene).yaml"/>
   <rosparam command="load" file="$(find pr2_perception)/config/dropbox.yaml"/>
@@ -21,5 +28,15 @@
     <param name="width" value="$(arg width)"/>
     <param name="height" value="$(arg height)"/>
     <param name="seed" value="$(arg seed)"/>
+  </node>
+
+  <node if="$(arg perception)" pkg="pr2_perception" type="perception_node" name="perception_node" output="screen"
+        required="true">
+    <rosparam command="load" file="$(find pr2_perception)/config/perception.yaml"/>
+    <param name="model_path" value="$(arg model)"/>
+    <param name="backend" value="$(arg backend)"/>
+    <param name="output_dir" value="$(arg output_dir)"/>
+    <param name="execute" value="$(arg execute)"/>
+    <param name="min_confidence" value="$(arg min_confidence)"/>
   </node>
 </launch>

@@ -21,8 +21,8 @@ class ConfigError(ValueError):
 @dataclass(frozen=True)
 class OutlierRemovalConfig:
     """Statistical outlier removal: drop points whose mean distance to their mean_k neighbours is more than
-    std_dev_mul_thresh standard deviations above the cloud's mean."""
-    enabled: bool = True
+    std_dev_mul_thresh standard deviations above the cloud's mean. Off by default: see config/perception.yaml."""
+    enabled: bool = False
     mean_k: int = 20
     std_dev_mul_thresh: float = 2.0
 
@@ -73,7 +73,7 @@ class PlaneConfig:
 class ClusteringConfig:
     """Euclidean clustering; clusters outside [min_cluster_size, max_cluster_size] points are dropped, as PCL does."""
     cluster_tolerance_m: float = 0.02
-    min_cluster_size: int = 30
+    min_cluster_size: int = 8
     max_cluster_size: int = 25000
 
     def validate(self, key):

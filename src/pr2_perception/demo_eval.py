@@ -1,0 +1,85 @@
+"""`evaluate_scenes`: score the output_<n>.yaml files the ROS run wrote against the simulator's ground truth, draw
+each scene's clusters, and write results/summary.json plus a printed table (the end of `make demo`)."""
+import argparse
+import json
+import os
+import statistics
+import sys
+from pathlib import Path
+
+from .classifier import ModelError, ObjectClassifier
+from .config import PipelineConfig
+from .pick_place import output_filename, parse_dropboxes, parse_pick_list
+from .pipeline import PerceptionPipeline
+from .recognition import ObjectRecognizer
+from .scene_eval import annotate, judge_output, true_surface_centroids
+from .sim.camera import CameraConfig
+from .sim.world import Simulator
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(
+        prog="evaluate_scenes",
+        description="Judge results/output_<n>.yaml against the simulator's ground truth (labels, arms, place poses, "
+                    "centroid error), measure perception latency in-process, draw each scene's clusters, and "
+                    "write summary.json.")
+    parser.add_argument("--scenes", nargs="+", type=int, default=[1, 2, 3])
+    parser.add_argument("--results", default=str(ROOT / "results"), help="folder with output_<n>.yaml; PNGs and "
+                        "summary.json go here too (default: %(default)s)")
+    parser.add_argument("--model", required=True, help="the trained model (.npz) the ROS run used")
+    parser.add_argument("--models-dir", action="append", default=[], help="model library used by the run")
+    parser.add_argument("--config", default=str(ROOT / "config" / "perception.yaml"))
+    parser.add_argument("--min-confidence", type=float, default=0.6)
+    parser.add_argument("--latency-runs", type=int, default=5)
+    return parser
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        classifier = ObjectClassifier.load(args.model)
+    except ModelError as exc:
+        print(f"evaluate_scenes: {exc}", file=sys.stderr)
+        return 2
+    recognizer = ObjectRecognizer(PerceptionPipeline(PipelineConfig.from_yaml(args.config)), classifier,
+                                  args.min_confidence)
+    results = Path(args.results)
+    results.mkdir(parents=True, exist_ok=True)
+    import yaml
+    with open(ROOT / "config" / "dropbox.yaml") as f:
+        dropboxes = parse_dropboxes(yaml.safe_load(f))
+    summary = {"model": str(args.model), "classes": list(classifier.classes_), "scenes": []}
+    camera = CameraConfig()
+    for scene in args.scenes:
+        with open(ROOT / "config" / f"pick_list_{scene}.yaml") as f:
+            pick_list = parse_pick_list(yaml.safe_load(f), dropboxes)
+        with Simulator(models_dirs=args.models_dir, camera=camera, seed=scene) as sim:
+            sim.load_scene(scene)
+            truth = true_surface_centroids(sim, sim.object_names())
+            score = judge_output(output_filename(scene, results), scene, pick_list, dropboxes, truth)
+            latencies, recognition, frame = [], None, None
+            for _ in range(max(1, args.latency_runs)):
+                frame = sim.capture()
+                recognition = recognizer.recognize(frame.points)
+                latencies.append(recognition.timings["total"])
+            score.latency_ms = statistics.median(latencies) * 1000
+            annotate(frame, recognition, results / f"scene_{scene}_clusters.png", camera.width)
+        summary["scenes"].append(score.summary())
+    tmp = results / ".summary.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=2) + "\n")
+    os.replace(tmp, results / "summary.json")
+    print_table(summary)
+    ok = all(s["correctly_labelled"] == s["pick_list_items"] and s["wrong_labels"] == 0 for s in summary["scenes"])
+    return 0 if ok else 1
+
+
+def print_table(summary):
+    print(f"\n{'scene':>5} {'items':>5} {'correct':>7} {'wrong':>5} {'missing':>7} {'centroid err mean/max (mm)':>27}"
+          f" {'latency (ms)':>12}")
+    for s in summary["scenes"]:
+        mean, worst = s["centroid_error_mean_m"], s["centroid_error_max_m"]
+        err = f"{mean * 1000:.1f} / {worst * 1000:.1f}" if mean is not None else "-"
+        print(f"{s['scene']:>5} {s['pick_list_items']:>5} {s['correctly_labelled']:>7} {s['wrong_labels']:>5} "
+              f"{s['missing']:>7} {err:>27} {s['perception_latency_ms']:>12.0f}")

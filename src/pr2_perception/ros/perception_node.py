@@ -1,0 +1,284 @@
+"""perception_node: the seed's pcl_callback and pr2_mover as a ROS node.
+
+The subscriber callback only hands the newest cloud to a worker thread (queue size 1, older clouds dropped);
+the worker converts it, runs recognition (pipeline + classifier), publishes each stage's cloud, RViz labels and
+/detected_objects, and feeds the pick-and-place planner, which writes output_<scene>.yaml once the result is
+stable and, with ~execute, calls pick_place_routine. A bad cloud costs a rate-limited warning, never the node.
+"""
+import os
+import sys
+import threading
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+import rospy
+from geometry_msgs.msg import Point, Pose
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Int32, String
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..classifier import ModelError, ObjectClassifier
+from ..cloud import CloudFormatError, array_to_cloud_msg, cloud_msg_to_array, make_points
+from ..config import ConfigError, PipelineConfig
+from ..pick_place import (Detection, PickListError, ResultStabilizer, make_yaml_dict, output_filename,
+                          parse_dropboxes, parse_pick_list, plan_pick_place, send_to_yaml)
+from ..pipeline import PerceptionPipeline
+from ..recognition import ObjectRecognizer
+
+USAGE = """usage: rosrun pr2_perception perception_node _model_path:=MODEL.npz [_backend:=auto] [_min_confidence:=0.6]
+             [_output_dir:=DIR] [_stable_frames:=3] [_execute:=false] [_frame_id:=world] [pipeline params...]
+
+Subscribes /pr2/world/points (remappable: points:=...). Publishes /pcl_noise_filtered, /pcl_downsampled,
+/pcl_passthrough, /pcl_table, /pcl_objects, /pcl_cluster, /object_markers (MarkerArray), /detected_objects.
+Reads /object_list, /dropbox and /test_scene_num, and writes <output_dir>/output_<scene>.yaml once the labels are
+stable for ~stable_frames clouds. Pipeline params (see config/perception.yaml) are read from the private namespace."""
+
+NODE_KEYS = {"model_path", "backend", "min_confidence", "output_dir", "stable_frames", "execute", "frame_id",
+             "test_scene_num", "warn_period_s"}
+STAGE_TOPICS = {"noise_filtered": "/pcl_noise_filtered", "downsampled": "/pcl_downsampled",
+                "passthrough": "/pcl_passthrough", "table": "/pcl_table", "objects": "/pcl_objects",
+                "cluster": "/pcl_cluster"}
+# distinct, saturated colours for /pcl_cluster (RViz shows one per cluster)
+CLUSTER_COLOURS = np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48],
+                            [145, 30, 180], [70, 240, 240], [240, 50, 230], [210, 245, 60], [250, 190, 212]],
+                           dtype=np.uint8)
+
+
+@dataclass(frozen=True)
+class PerceptionNodeConfig:
+    model_path: str
+    pipeline: PipelineConfig
+    backend: Optional[str] = None
+    min_confidence: float = 0.6
+    output_dir: str = "."
+    stable_frames: int = 3
+    execute: bool = False
+    frame_id: str = "world"
+    test_scene_num: Optional[int] = None   # default: the global /test_scene_num the launch file sets
+    warn_period_s: float = 5.0
+
+    @classmethod
+    def from_params(cls):
+        private = rospy.get_param("~", {}) or {}
+        pipeline = PipelineConfig.from_dict({k: v for k, v in private.items() if k not in NODE_KEYS})
+        model_path = private.get("model_path", "")
+        if not model_path:
+            raise ValueError("~model_path is not set: train a model (rosrun pr2_perception train_svm.py) and pass "
+                             "_model_path:=... or the launch file's model:=... argument")
+        cfg = cls(model_path=os.path.expanduser(str(model_path)), pipeline=pipeline,
+                  backend=private.get("backend") or None,
+                  min_confidence=float(private.get("min_confidence", cls.min_confidence)),
+                  output_dir=os.path.expanduser(str(private.get("output_dir", cls.output_dir))),
+                  stable_frames=int(private.get("stable_frames", cls.stable_frames)),
+                  execute=bool(private.get("execute", cls.execute)),
+                  frame_id=str(private.get("frame_id", cls.frame_id)),
+                  test_scene_num=private.get("test_scene_num"),
+                  warn_period_s=float(private.get("warn_period_s", cls.warn_period_s)))
+        if not 0.0 <= cfg.min_confidence <= 1.0:
+            raise ValueError(f"~min_confidence must be in [0, 1], got {cfg.min_confidence}")
+        if cfg.stable_frames < 1:
+            raise ValueError(f"~stable_frames must be >= 1, got {cfg.stable_frames}")
+        return cfg
+
+
+class _Latest:
+    """A one-slot mailbox: put() replaces what is there, take() waits for something new."""
+
+    def __init__(self):
+        self._cond = threading.Condition()
+        self._item = None
+
+    def put(self, item):
+        with self._cond:
+            self._item = item
+            self._cond.notify()
+
+    def take(self, timeout):
+        with self._cond:
+            if self._item is None:
+                self._cond.wait(timeout)
+            item, self._item = self._item, None
+            return item
+
+
+class PerceptionNode:
+    def __init__(self, config: PerceptionNodeConfig):
+        from ..msg import DetectedObject, DetectedObjectsArray
+        self._msg_types = (DetectedObject, DetectedObjectsArray)
+        self.config = config
+        classifier = ObjectClassifier.load(config.model_path)  # ModelError: fatal in main()
+        pipeline = PerceptionPipeline(config.pipeline, backend=config.backend, logger=_RosLogger())
+        self.recognizer = ObjectRecognizer(pipeline, classifier, config.min_confidence)
+        self.stabilizer = ResultStabilizer(frames_required=config.stable_frames)
+        self.scene_num = None
+        self.written = None            # path of the YAML written for the current scene
+        self.inbox = _Latest()
+        self.stage_pubs = {stage: rospy.Publisher(topic, PointCloud2, queue_size=1)
+                           for stage, topic in STAGE_TOPICS.items()}
+        self.marker_pub = rospy.Publisher("/object_markers", MarkerArray, queue_size=1)
+        self.detected_pub = rospy.Publisher("/detected_objects", DetectedObjectsArray, queue_size=1)
+        self.sub = rospy.Subscriber("/pr2/world/points", PointCloud2, self.pcl_callback, queue_size=1,
+                                    buff_size=2 ** 26)
+        self.worker = threading.Thread(target=self._work, name="perception_worker", daemon=True)
+        rospy.loginfo("perception_node: model %s (%s), backend %s, unknown below confidence %.2f",
+                      config.model_path, ", ".join(classifier.classes_), pipeline.backend.name,
+                      config.min_confidence)
+
+    def start(self):
+        self.worker.start()
+
+    def pcl_callback(self, msg):
+        self.inbox.put(msg)  # only hand over: the work happens in the worker, newest cloud wins
+
+    # --- worker ---
+
+    def _work(self):
+        while not rospy.is_shutdown():
+            msg = self.inbox.take(timeout=0.5)
+            if msg is None:
+                continue
+            try:
+                self.process(msg)
+            except Exception as exc:  # whatever one cloud does, the node keeps serving the next
+                rospy.logerr_throttle(self.config.warn_period_s, f"perception_node: cloud dropped: "
+                                      f"{type(exc).__name__}: {exc}")
+
+    def process(self, msg):
+        warn = self.config.warn_period_s
+        if msg.header.frame_id.lstrip("/") != self.config.frame_id:
+            rospy.logwarn_throttle(warn, f"perception_node: cloud in frame {msg.header.frame_id!r}, expected "
+                                         f"{self.config.frame_id!r}; skipped")
+            return None
+        try:
+            points = cloud_msg_to_array(msg)
+        except CloudFormatError as exc:
+            rospy.logwarn_throttle(warn, f"perception_node: unreadable cloud skipped: {exc}")
+            return None
+        recognition = self.recognizer.recognize(points)
+        result = recognition.pipeline
+        if result.reason and not result.clusters:
+            rospy.logwarn_throttle(warn, f"perception_node: nothing found in this cloud: {result.reason}")
+        self._publish(msg.header, recognition)
+        self._mover(recognition)
+        return recognition
+
+    def _publish(self, header, recognition):
+        stamp, frame = header.stamp, header.frame_id
+        result = recognition.pipeline
+        for stage, pub in self.stage_pubs.items():
+            if stage == "cluster":
+                continue
+            cloud = result.stages.get(stage)
+            if cloud is not None and pub.get_num_connections():
+                pub.publish(array_to_cloud_msg(cloud, frame, stamp))
+        if self.stage_pubs["cluster"].get_num_connections() and result.clusters:
+            colours = np.repeat(CLUSTER_COLOURS[np.arange(len(result.clusters)) % len(CLUSTER_COLOURS)],
+                                [len(c) for c in result.clusters], axis=0)
+            coloured = make_points(np.vstack(result.clusters)[:, :3], colours)
+            self.stage_pubs["cluster"].publish(array_to_cloud_msg(coloured, frame, stamp))
+
+        DetectedObject, DetectedObjectsArray = self._msg_types
+        markers = MarkerArray(markers=[Marker(action=Marker.DELETEALL)])  # stale labels go
+        detected = DetectedObjectsArray()
+        for i, obj in enumerate(recognition.objects):
+            top = obj.full_cluster[:, :3].max(axis=0)
+            marker = Marker(type=Marker.TEXT_VIEW_FACING, action=Marker.ADD, id=i, text=obj.label, ns="labels")
+            marker.header.frame_id, marker.header.stamp = frame, stamp
+            marker.pose.position = Point(obj.centroid[0], obj.centroid[1], float(top[2]) + 0.1)
+            marker.pose.orientation.w = 1.0
+            marker.scale.z = 0.05
+            marker.color.r = marker.color.g = marker.color.b = marker.color.a = 1.0
+            markers.markers.append(marker)
+            detected.objects.append(DetectedObject(label=obj.label,
+                                                   cloud=array_to_cloud_msg(obj.full_cluster, frame, stamp)))
+        self.marker_pub.publish(markers)
+        self.detected_pub.publish(detected)
+        rospy.loginfo_throttle(self.config.warn_period_s, "perception_node: detected %d objects: %s (%.0f ms)",
+                               len(recognition.objects), recognition.labels,
+                               recognition.timings.get("total", 0.0) * 1000)
+
+    # --- pr2_mover ---
+
+    def _mover(self, recognition):
+        scene = self.config.test_scene_num or rospy.get_param("/test_scene_num", None)
+        if scene is None:
+            rospy.logwarn_throttle(self.config.warn_period_s, "perception_node: no /test_scene_num; no YAML written")
+            return
+        if scene != self.scene_num:  # a new scene: start over
+            self.scene_num, self.written = scene, None
+            self.stabilizer.reset()
+        detections = [Detection(o.label, o.full_cluster, o.confidence) for o in recognition.objects]
+        if not self.stabilizer.update(detections):
+            return
+        self.pr2_mover(list(self.stabilizer.result.detections), int(scene))
+
+    def pr2_mover(self, detections, scene):
+        try:
+            dropboxes = parse_dropboxes(rospy.get_param("/dropbox"))
+            pick_list = parse_pick_list(rospy.get_param("/object_list"), dropboxes)
+            plan = plan_pick_place(scene, pick_list, dropboxes, detections)
+        except (KeyError, PickListError, ValueError) as exc:
+            rospy.logerr(f"perception_node: cannot plan scene {scene}: {exc}")
+            self.stabilizer.reset()  # try again on later clouds (the params may arrive)
+            return
+        path = send_to_yaml(output_filename(scene, self.config.output_dir), plan.yaml_dicts())
+        self.written = path
+        rospy.loginfo("perception_node: wrote %s: %d of %d pick-list items%s", path, len(plan.requests),
+                      len(pick_list), f" (missing: {[m.name for m in plan.missing]})" if plan.missing else "")
+        if self.config.execute:
+            self._execute(plan)
+
+    def _execute(self, plan):
+        from ..srv import PickPlace
+        try:
+            rospy.wait_for_service("pick_place_routine", timeout=5.0)
+        except rospy.ROSException:
+            rospy.logwarn("perception_node: ~execute is on but pick_place_routine is not available; not executing")
+            return
+        call = rospy.ServiceProxy("pick_place_routine", PickPlace)
+        for req in plan.requests:
+            try:
+                resp = call(Int32(req.test_scene_num), String(req.object_name), String(req.arm_name),
+                            _pose(req.pick_position), _pose(req.place_position))
+                rospy.loginfo("perception_node: pick_place_routine %s -> %s", req.object_name, resp.success)
+            except rospy.ServiceException as exc:
+                rospy.logerr(f"perception_node: pick_place_routine {req.object_name} failed: {exc}")
+
+
+def _pose(position):
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = position
+    return pose
+
+
+class _RosLogger:
+    """The pipeline's injected logger: rospy's, rate-limited (the library itself never imports rospy)."""
+
+    def warning(self, fmt, *args):
+        rospy.logwarn_throttle(5.0, fmt % args)
+
+    def info(self, fmt, *args):
+        rospy.loginfo(fmt % args)
+
+    def debug(self, fmt, *args):
+        rospy.logdebug(fmt % args)
+
+
+def main(argv=None):
+    argv = rospy.myargv(argv if argv is not None else sys.argv)
+    if any(a in ("-h", "--help") for a in argv[1:]):
+        print(USAGE)
+        return 0
+    rospy.init_node("perception_node")
+    try:
+        node = PerceptionNode(PerceptionNodeConfig.from_params())
+    except (ConfigError, ModelError, ValueError, OSError) as exc:
+        rospy.logfatal(f"perception_node: cannot start: {exc}")
+        return 1
+    node.start()
+    rospy.spin()
+    return 0
+
+
+__all__ = ["PerceptionNode", "PerceptionNodeConfig", "main", "make_yaml_dict"]

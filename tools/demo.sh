@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# `make demo`: train a model if there is none, run each scene through ROS (pr2_sim + perception_node via
+# pick_place_project.launch), wait for output_<n>.yaml, then score everything against the simulator's truth.
+# Variables: MODEL= (an existing model), MODELS_DIR= (another model library), CAPTURES= (per object, default 50),
+# SCENES= (default "1 2 3"), RESULTS= (default results/), JOBS= (capture processes, default 2),
+# SCENE_TIMEOUT= (seconds per scene, default 240).
+set -uo pipefail
+cd "$(dirname "$0")/.."
+source tools/env.sh
+RESULTS=$(realpath -m "${RESULTS:-results}")
+MODEL=$(realpath -m "${MODEL:-$RESULTS/model.npz}")
+CAPTURES=${CAPTURES:-50}
+SCENES=${SCENES:-1 2 3}
+JOBS=${JOBS:-2}
+SCENE_TIMEOUT=${SCENE_TIMEOUT:-240}
+MODELS_DIR=${MODELS_DIR:+$(realpath "$MODELS_DIR")}
+mkdir -p "$RESULTS"
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
+models_arg=(); [ -n "$MODELS_DIR" ] && models_arg=(--models-dir "$MODELS_DIR")
+
+if [ ! -f "$MODEL" ]; then
+  echo "[demo] no model at $MODEL: capturing $CAPTURES samples per object and training"
+  python3 scripts/feature_capture.py --in-process --models config/pick_list_3.yaml --captures "$CAPTURES" \
+    --jobs "$JOBS" --out "$RESULTS/training_set.npz" "${models_arg[@]}" || exit 1
+  python3 scripts/train_svm.py --training-set "$RESULTS/training_set.npz" --out "$MODEL" || exit 1
+else
+  echo "[demo] using the model $MODEL"
+fi
+
+# a private master port, so a user's roscore is left alone
+export ROS_PORT=$((20000 + RANDOM % 20000))
+export ROS_MASTER_URI="http://127.0.0.1:$ROS_PORT"
+status=0
+for scene in $SCENES; do
+  out="$RESULTS/output_$scene.yaml"
+  rm -f "$out"
+  echo "[demo] scene $scene: roslaunch pr2_perception pick_place_project.launch scene:=$scene"
+  log="$RESULTS/scene_$scene.log"
+  roslaunch --no-summary -p "$ROS_PORT" pr2_perception pick_place_project.launch scene:="$scene" \
+    model:="$MODEL" output_dir:="$RESULTS" models_dir:="$MODELS_DIR" >"$log" 2>&1 &
+  launch_pid=$!
+  start=$(date +%s)
+  while [ ! -f "$out" ] && kill -0 "$launch_pid" 2>/dev/null && [ $(( $(date +%s) - start )) -lt "$SCENE_TIMEOUT" ]; do
+    sleep 1
+  done
+  kill -INT "$launch_pid" 2>/dev/null; wait "$launch_pid" 2>/dev/null
+  if [ -f "$out" ]; then
+    echo "[demo] scene $scene: $out written after $(( $(date +%s) - start )) s"
+  else
+    echo "[demo] scene $scene: no $out after $(( $(date +%s) - start )) s; see $log"; tail -n 20 "$log"; status=1
+  fi
+done
+
+python3 scripts/evaluate_scenes --model "$MODEL" --results "$RESULTS" --scenes $SCENES "${models_arg[@]}" || status=1
+echo "[demo] results in $RESULTS: output_<n>.yaml, scene_<n>_clusters.png, confusion matrices, summary.json"
+exit $status
