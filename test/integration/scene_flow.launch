@@ -1,0 +1,18 @@
+<launch>
+  <!-- The whole flow for one scene: pr2_sim + perception_node (pick_place_project.launch), then scene_check judges
+       output_<scene>.yaml against the simulator's ground truth. Run by test_scenes.py with a trained model:
+       rostest scene_flow.launch scene:=N model:=MODEL.npz output_dir:=DIR -->
+  <arg name="scene"/>
+  <arg name="model"/>
+  <arg name="output_dir"/>
+  <include file="$(find pr2_perception)/launch/pick_place_project.launch">
+    <arg name="scene" value="$(arg scene)"/>
+    <arg name="model" value="$(arg model)"/>
+    <arg name="output_dir" value="$(arg output_dir)"/>
+    <arg name="rate" value="4.0"/>
+  </include>
+  <test test-name="scene_$(arg scene)" pkg="pr2_perception" type="scene_check.py" time-limit="240">
+    <param name="scene" value="$(arg scene)"/>
+    <param name="output_dir" value="$(arg output_dir)"/>
+  </test>
+</launch>

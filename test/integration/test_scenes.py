@@ -1,0 +1,18 @@
+"""The whole flow, one rostest per scene: pr2_sim + perception_node with a model trained by the fixture, judged
+against the simulator's ground truth (scene_check.py)."""
+from pathlib import Path
+
+import pytest
+
+from ros_helpers import needs_workspace, run_rostest
+
+LAUNCH = Path(__file__).with_name("scene_flow.launch")
+
+
+@needs_workspace
+@pytest.mark.parametrize("scene", [1, 2, 3])
+def test_scene_flow(scene, trained_model, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    run_rostest(LAUNCH, tmp_path, [f"scene:={scene}", f"model:={trained_model}", f"output_dir:={out}"])
+    assert (out / f"output_{scene}.yaml").exists()

@@ -1,0 +1,49 @@
+"""ObjectRecognizer: pipeline + classifier per cloud; low-confidence clusters become 'unknown'."""
+import numpy as np
+import pytest
+
+from pr2_perception.classifier import ObjectClassifier
+from pr2_perception.features import FeatureConfig, extract_features
+from pr2_perception.pipeline import PerceptionPipeline
+from pr2_perception.recognition import ObjectRecognizer
+from pr2_perception.synthetic import render_tabletop
+
+CONFIG = FeatureConfig(include_shape=True)
+
+
+@pytest.fixture(scope="module")
+def trained():
+    """A classifier trained on synthetic clusters labelled by ground truth (fine in a test), plus a held-out frame."""
+    pipe = PerceptionPipeline()
+    X, y = [], []
+    for seed in range(4):
+        frame = render_tabletop(seed=seed)
+        result = pipe.run(frame.points)
+        for cluster, source in zip(result.clusters, result.cluster_sources):
+            label = np.bincount(frame.labels[source][frame.labels[source] > 0]).argmax()
+            X.append(extract_features(cluster, CONFIG, pipe.backend))
+            y.append(frame.objects[label - 1].name)
+    return pipe, ObjectClassifier(CONFIG).fit(np.array(X), np.array(y)), render_tabletop(seed=11)
+
+
+def test_recognizes_every_object_of_a_new_frame(trained):
+    pipe, clf, frame = trained
+    rec = ObjectRecognizer(pipe, clf, min_confidence=0.0).recognize(frame.points)
+    assert sorted(rec.labels) == sorted(o.name for o in frame.objects)
+    for obj in rec.objects:
+        assert all(isinstance(v, float) for v in obj.centroid)
+        np.testing.assert_allclose(obj.centroid, obj.full_cluster[:, :3].astype(np.float64).mean(axis=0))
+        assert len(obj.full_cluster) > len(obj.cluster)
+    assert {"features", "classify", "total"} <= set(rec.timings)
+
+
+def test_below_the_threshold_is_unknown(trained):
+    pipe, clf, frame = trained
+    rec = ObjectRecognizer(pipe, clf, min_confidence=1.01).recognize(frame.points)  # nothing can be that sure
+    assert rec.labels and set(rec.labels) == {"unknown"}
+
+
+def test_empty_cloud_gives_no_objects(trained):
+    pipe, clf, _ = trained
+    rec = ObjectRecognizer(pipe, clf).recognize(np.zeros((0, 4), np.float32))
+    assert rec.objects == [] and rec.pipeline.reason
