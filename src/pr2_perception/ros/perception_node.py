@@ -14,8 +14,8 @@ from typing import Optional
 import numpy as np
 import rospy
 from geometry_msgs.msg import Point, Pose
-from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import Int32, String
+from sensor_msgs.msg import JointState, PointCloud2
+from std_msgs.msg import Float64, Int32, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..classifier import ModelError, ObjectClassifier
@@ -23,6 +23,7 @@ from ..cloud import CloudFormatError, array_to_cloud_msg, cloud_msg_to_array, ma
 from ..config import ConfigError, PipelineConfig
 from ..pick_place import (Detection, PickListError, ResultStabilizer, make_yaml_dict, output_filename,
                           parse_dropboxes, parse_pick_list, plan_pick_place, send_to_yaml)
+from ..collision_map import CollisionMap
 from ..pipeline import PerceptionPipeline
 from ..recognition import ObjectRecognizer
 
@@ -35,7 +36,8 @@ Reads /object_list, /dropbox and /test_scene_num, and writes <output_dir>/output
 stable for ~stable_frames clouds. Pipeline params (see config/perception.yaml) are read from the private namespace."""
 
 NODE_KEYS = {"model_path", "backend", "min_confidence", "output_dir", "stable_frames", "execute", "frame_id",
-             "test_scene_num", "warn_period_s"}
+             "test_scene_num", "warn_period_s", "look_around", "turn_tolerance_rad", "turn_timeout_s"}
+SIDE_TABLE_YAWS = (1.5708, -1.5708)   # look at the left, then the right side table
 STAGE_TOPICS = {"noise_filtered": "/pcl_noise_filtered", "downsampled": "/pcl_downsampled",
                 "passthrough": "/pcl_passthrough", "table": "/pcl_table", "objects": "/pcl_objects",
                 "cluster": "/pcl_cluster"}
@@ -57,6 +59,9 @@ class PerceptionNodeConfig:
     frame_id: str = "world"
     test_scene_num: Optional[int] = None   # default: the global /test_scene_num the launch file sets
     warn_period_s: float = 5.0
+    look_around: bool = True       # with execute: turn to the side tables for the collision map first
+    turn_tolerance_rad: float = 0.01
+    turn_timeout_s: float = 60.0
 
     @classmethod
     def from_params(cls):
@@ -74,7 +79,10 @@ class PerceptionNodeConfig:
                   execute=bool(private.get("execute", cls.execute)),
                   frame_id=str(private.get("frame_id", cls.frame_id)),
                   test_scene_num=private.get("test_scene_num"),
-                  warn_period_s=float(private.get("warn_period_s", cls.warn_period_s)))
+                  warn_period_s=float(private.get("warn_period_s", cls.warn_period_s)),
+                  look_around=bool(private.get("look_around", cls.look_around)),
+                  turn_tolerance_rad=float(private.get("turn_tolerance_rad", cls.turn_tolerance_rad)),
+                  turn_timeout_s=float(private.get("turn_timeout_s", cls.turn_timeout_s)))
         if not 0.0 <= cfg.min_confidence <= 1.0:
             raise ValueError(f"~min_confidence must be in [0, 1], got {cfg.min_confidence}")
         if cfg.stable_frames < 1:
@@ -118,6 +126,12 @@ class PerceptionNode:
                            for stage, topic in STAGE_TOPICS.items()}
         self.marker_pub = rospy.Publisher("/object_markers", MarkerArray, queue_size=1)
         self.detected_pub = rospy.Publisher("/detected_objects", DetectedObjectsArray, queue_size=1)
+        self.map_pub = rospy.Publisher("/pr2/3d_map/points", PointCloud2, queue_size=1, latch=True)
+        self.turn_pub = rospy.Publisher("/pr2/world_joint_controller/command", Float64, queue_size=1)
+        self.world_yaw = None          # from /joint_states; clouds are ignored while the robot is turned/turning
+        self.collision_map = CollisionMap()
+        self.last_recognition = None
+        rospy.Subscriber("/joint_states", JointState, self._on_joint_states, queue_size=1)
         self.sub = rospy.Subscriber("/pr2/world/points", PointCloud2, self.pcl_callback, queue_size=1,
                                     buff_size=2 ** 26)
         self.worker = threading.Thread(target=self._work, name="perception_worker", daemon=True)
@@ -130,6 +144,13 @@ class PerceptionNode:
 
     def pcl_callback(self, msg):
         self.inbox.put(msg)  # only hand over: the work happens in the worker, newest cloud wins
+
+    def _on_joint_states(self, msg):
+        if "world_joint" in msg.name:
+            self.world_yaw = float(msg.position[msg.name.index("world_joint")])
+
+    def _turned(self):
+        return self.world_yaw is not None and abs(self.world_yaw) > self.config.turn_tolerance_rad
 
     # --- worker ---
 
@@ -146,6 +167,10 @@ class PerceptionNode:
 
     def process(self, msg):
         warn = self.config.warn_period_s
+        if self._turned():  # the table is not where the robot looks: these clouds would only confuse the result
+            rospy.loginfo_throttle(warn, "perception_node: robot turned (world_joint %.2f rad); cloud ignored"
+                                   % self.world_yaw)
+            return None
         if msg.header.frame_id.lstrip("/") != self.config.frame_id:
             rospy.logwarn_throttle(warn, f"perception_node: cloud in frame {msg.header.frame_id!r}, expected "
                                          f"{self.config.frame_id!r}; skipped")
@@ -156,6 +181,7 @@ class PerceptionNode:
             rospy.logwarn_throttle(warn, f"perception_node: unreadable cloud skipped: {exc}")
             return None
         recognition = self.recognizer.recognize(points)
+        self.last_recognition = recognition
         result = recognition.pipeline
         if result.reason and not result.clusters:
             rospy.logwarn_throttle(warn, f"perception_node: nothing found in this cloud: {result.reason}")
@@ -229,6 +255,47 @@ class PerceptionNode:
         if self.config.execute:
             self._execute(plan)
 
+    # --- collision map and looking around (the original's optional challenge) ---
+
+    def _turn_to(self, yaw):
+        """Command the world joint and wait until /joint_states says the robot is there."""
+        self.turn_pub.publish(Float64(yaw))
+        deadline = rospy.Time.now() + rospy.Duration(self.config.turn_timeout_s)
+        while not rospy.is_shutdown() and rospy.Time.now() < deadline:
+            if self.world_yaw is not None and abs(self.world_yaw - yaw) < self.config.turn_tolerance_rad:
+                return True
+            rospy.sleep(0.1)
+        rospy.logwarn(f"perception_node: the robot did not reach world_joint {yaw:.2f} rad in "
+                      f"{self.config.turn_timeout_s:.0f} s")
+        return False
+
+    def _cloud_after(self, since):
+        """The first cloud stamped after `since` (clouds taken during the turn are discarded)."""
+        deadline = rospy.Time.now() + rospy.Duration(self.config.turn_timeout_s)
+        while not rospy.is_shutdown() and rospy.Time.now() < deadline:
+            msg = self.inbox.take(timeout=0.5)
+            if msg is not None and msg.header.stamp > since:
+                try:
+                    return cloud_msg_to_array(msg)
+                except CloudFormatError as exc:
+                    rospy.logwarn_throttle(self.config.warn_period_s, f"perception_node: bad cloud: {exc}")
+        return None
+
+    def look_around(self):
+        """Turn to each side table, add what the camera sees there to the collision map, and turn back."""
+        for yaw in SIDE_TABLE_YAWS:
+            if self._turn_to(yaw):
+                points = self._cloud_after(rospy.Time.now())
+                if points is not None:
+                    self.collision_map.add_surroundings(points)
+                    rospy.loginfo("perception_node: collision map: side table at %.2f rad added (%d points)",
+                                  yaw, len(points))
+        self._turn_to(0.0)
+
+    def _publish_map(self, target_name):
+        cloud = self.collision_map.without(target_name)
+        self.map_pub.publish(array_to_cloud_msg(cloud, self.config.frame_id, rospy.Time.now()))
+
     def _execute(self, plan):
         from ..srv import PickPlace
         try:
@@ -236,8 +303,12 @@ class PerceptionNode:
         except rospy.ROSException:
             rospy.logwarn("perception_node: ~execute is on but pick_place_routine is not available; not executing")
             return
+        self.collision_map.set_scene(self.last_recognition)
+        if self.config.look_around:
+            self.look_around()
         call = rospy.ServiceProxy("pick_place_routine", PickPlace)
         for req in plan.requests:
+            self._publish_map(req.object_name)  # the planner must not avoid the object it is about to grasp
             try:
                 resp = call(Int32(req.test_scene_num), String(req.object_name), String(req.arm_name),
                             _pose(req.pick_position), _pose(req.place_position))

@@ -1,0 +1,51 @@
+"""Collision map: table + surroundings + objects, the pick target removed."""
+from types import SimpleNamespace
+
+import numpy as np
+
+from pr2_perception.collision_map import CollisionMap, thin
+
+
+def blob(centre, n=500, seed=0):
+    rng = np.random.default_rng(seed)
+    pts = np.zeros((n, 4), np.float32)
+    pts[:, :3] = rng.normal(centre, 0.02, size=(n, 3))
+    return pts
+
+
+def recognition():
+    objects = [SimpleNamespace(label="soap", confidence=0.9, full_cluster=blob((0.5, 0.0, 0.7))),
+               SimpleNamespace(label="glue", confidence=0.8, full_cluster=blob((0.6, 0.2, 0.7), seed=1)),
+               SimpleNamespace(label="soap", confidence=0.7, full_cluster=blob((0.4, -0.2, 0.7), seed=2))]
+    table = np.zeros((2000, 4), np.float32)
+    table[:, 0] = np.linspace(0.33, 0.87, 2000)
+    table[:, 2] = 0.61
+    return SimpleNamespace(pipeline=SimpleNamespace(table=table), objects=objects)
+
+
+def test_target_removed_others_kept():
+    cmap = CollisionMap()
+    cmap.set_scene(recognition())
+    everything = cmap.without("nothing_by_that_name")
+    no_soap = cmap.without("soap")
+    near = lambda pts, c: (np.linalg.norm(pts[:, :3] - np.array(c), axis=1) < 0.06).sum()  # noqa: E731
+    assert near(everything, (0.5, 0, 0.7)) > 0 and near(no_soap, (0.5, 0, 0.7)) == 0   # the confident soap goes
+    assert near(no_soap, (0.4, -0.2, 0.7)) > 0        # the other "soap" is still an obstacle
+    assert near(no_soap, (0.6, 0.2, 0.7)) > 0
+    assert (np.abs(no_soap[:, 2] - 0.61) < 1e-6).sum() > 0   # the table is in it
+
+
+def test_surroundings_drop_floor_and_far_points_and_are_thinned():
+    cmap = CollisionMap(leaf_size_m=0.02)
+    side = blob((0.0, 0.7, 0.4), n=5000)
+    floor = blob((0.0, 0.7, 0.0), n=100)
+    floor[:, 2] = 0.0
+    far = blob((4.0, 0.0, 0.5), n=100)
+    cmap.add_surroundings(np.vstack([side, floor, far]))
+    pts = cmap.surroundings
+    assert len(pts) < len(side) and (pts[:, 2] > 0.05).all() and (np.linalg.norm(pts[:, :2], axis=1) < 3).all()
+    assert len(np.unique(np.floor(pts[:, :3] / 0.02).astype(int), axis=0)) == len(pts)   # one per voxel
+
+
+def test_thin_empty():
+    assert thin(np.zeros((0, 4)), 0.02).shape == (0, 4)
