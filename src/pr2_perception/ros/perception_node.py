@@ -30,7 +30,7 @@ from ..recognition import ObjectRecognizer
 USAGE = """usage: rosrun pr2_perception perception_node _model_path:=MODEL.npz [_backend:=auto] [_min_confidence:=0.6]
              [_output_dir:=DIR] [_stable_frames:=3] [_execute:=false] [_frame_id:=world] [pipeline params...]
 
-Subscribes /pr2/world/points (remappable: points:=...). Publishes /pcl_noise_filtered, /pcl_downsampled,
+Subscribes /pr2/world/points (remappable: /pr2/world/points:=/your/points). Publishes /pcl_noise_filtered, /pcl_downsampled,
 /pcl_passthrough, /pcl_table, /pcl_objects, /pcl_cluster, /object_markers (MarkerArray), /detected_objects.
 Reads /object_list, /dropbox and /test_scene_num, and writes <output_dir>/output_<scene>.yaml once the labels are
 stable for ~stable_frames clouds. Pipeline params (see config/perception.yaml) are read from the private namespace."""
