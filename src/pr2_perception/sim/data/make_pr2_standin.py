@@ -11,7 +11,8 @@ Kinematics follow the PR2 (pr2_description) where it matters for reach and for t
     gripper_tool_frame 0.18 ahead of the wrist, PR2 joint axes and limits;
   * the head chain is placed so that head_camera_link sits exactly where the RoboND RGBD camera is (REFERENCE below).
 Deviation from the PR2: the shoulder pan axes sit at x = 0.0 rather than -0.05 (a little more reach over the table),
-and the gripper is a plain two-finger prismatic parallel gripper instead of the PR2's linkage.
+and the gripper is a two-finger prismatic parallel gripper with stepped jaws (see WIDE_JAW_STEP) instead of the
+PR2's linkage.
 """
 import math
 import os
@@ -37,6 +38,19 @@ TOOL_OFFSET = 0.18                    # wrist roll / palm -> gripper_tool_frame
 FINGER_BASE = 0.14                    # palm -> finger joints (just ahead of the palm box)
 FINGER_TRAVEL = 0.045                 # per finger: 0..0.09 m total opening
 FINGER_GAP = 0.001                    # pads' inner faces at +-(q + gap): closed fingers never interpenetrate
+# Stepped jaws (as on industrial parallel grippers): 0.09 m of travel cannot span the RoboND objects (glue 0.043 m to
+# biscuits 0.147 m across), so each finger has two gripping faces. The narrow pad next to the palm closes to
+# 0.002..0.092 m; the wide jaw at the fingertip sits WIDE_JAW_STEP further out and spans 0.082..0.172 m. Small items
+# are held between the narrow pads (the fingertips pass by them), large ones by their top few cm between the wide
+# jaws (the narrow pads stay above them). Lengths are along the approach axis, from the finger joint.
+PAD_THICKNESS = 0.01                  # narrow pad and step
+JAW_THICKNESS = 0.008                 # wide jaw: thin, it passes close by the neighbours of a small item
+PAD_WIDTH = 0.035                     # across the closing direction
+NARROW_PAD_LENGTH = 0.05              # finger x 0 .. 0.05 (the tool frame, finger x 0.04, is on it)
+WIDE_JAW_STEP = 0.04                  # wide jaw inner face at +-(q + gap + step)
+WIDE_JAW_LENGTH = 0.035               # finger x 0.05 .. 0.085
+FINGER_EFFORT = 40.0                  # N: the squeeze, plenty for <= 0.4 kg with the friction below
+FINGER_CONTACT = {"lateral_friction": 1.5, "spinning_friction": 0.003, "rolling_friction": 0.0}
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 OUT = os.path.join(HERE, "pr2_standin.urdf")
@@ -58,6 +72,7 @@ class Link:
     name: str
     mass: float = 0.0
     shapes: List[Shape] = field(default_factory=list)
+    contact: Optional[dict] = None     # pybullet <contact> values (lateral_friction, spinning_friction, ...)
 
 
 @dataclass
@@ -129,6 +144,10 @@ def link_xml(link: Link):
         out += [f'    <inertial>', f'      <origin xyz="{_f(com)}" rpy="0 0 0"/>', f'      <mass value="{mass:.6g}"/>',
                 f'      <inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0" izz="{izz:.6g}"/>',
                 f'    </inertial>']
+    if link.contact:
+        out.append('    <contact>')
+        out += [f'      <{k} value="{v:.6g}"/>' for k, v in link.contact.items()]
+        out.append('    </contact>')
     for s in link.shapes:
         origin = f'<origin xyz="{_f(s.xyz)}" rpy="{_f(_AXIS_RPY[s.axis] if s.kind == "cylinder" else (0, 0, 0))}"/>'
         out += [f'    <visual>', f'      {origin}', f'      <geometry>{_geometry(s)}</geometry>',
@@ -241,16 +260,28 @@ def _arm(add, side, sign):
               axis=(1, 0, 0), effort=20.0, velocity=3.6, damping=0.1))
     add(Link(n("gripper_palm_link"), 0.6, [Shape("box", (0.1, 0.1, 0.05), (0.08, 0, 0), material="dark")]),
         Joint(n("gripper_palm_joint"), "fixed", n("wrist_roll_link"), n("gripper_palm_link")))
-    pad = 2 * (TOOL_OFFSET - FINGER_BASE)              # pad length: the tool frame is at the pads' middle
     for finger, fsign in (("l", 1.0), ("r", -1.0)):
-        add(Link(n(f"gripper_{finger}_finger_link"), 0.1,
-                 [Shape("box", (pad, 0.01, 0.03), (pad / 2, fsign * (FINGER_GAP + 0.005), 0), material="black")]),
+        add(Link(n(f"gripper_{finger}_finger_link"), 0.1, _finger_shapes(fsign), dict(FINGER_CONTACT)),
             Joint(n(f"gripper_{finger}_finger_joint"), "prismatic", n("gripper_palm_link"),
                   n(f"gripper_{finger}_finger_link"), xyz=(FINGER_BASE, 0, 0), axis=(0, fsign, 0),
-                  lower=0.0, upper=FINGER_TRAVEL, effort=100.0, velocity=0.2, damping=1.0))
+                  lower=0.0, upper=FINGER_TRAVEL, effort=FINGER_EFFORT, velocity=0.2, damping=1.0))
     add(Link(n("gripper_tool_frame")),
         Joint(n("gripper_tool_joint"), "fixed", n("gripper_palm_link"), n("gripper_tool_frame"),
               xyz=(TOOL_OFFSET, 0, 0)))
+
+
+def _finger_shapes(fsign):
+    """Narrow pad (palm end), the step joining it to the wide jaw, and the wide jaw (fingertip); y is outward."""
+    t, w = PAD_THICKNESS, PAD_WIDTH
+    narrow_y = FINGER_GAP + t / 2
+    wide_y = FINGER_GAP + WIDE_JAW_STEP + JAW_THICKNESS / 2
+    step_lo, step_hi = FINGER_GAP, FINGER_GAP + WIDE_JAW_STEP + JAW_THICKNESS   # the step spans both faces
+    return [Shape("box", (NARROW_PAD_LENGTH, t, w), (NARROW_PAD_LENGTH / 2, fsign * narrow_y, 0), material="black"),
+            Shape("box", (t, step_hi - step_lo, w), (NARROW_PAD_LENGTH - t / 2, fsign * (step_lo + step_hi) / 2, 0),
+                  material="black"),
+            Shape("box", (WIDE_JAW_LENGTH, JAW_THICKNESS, w),
+                  (NARROW_PAD_LENGTH + WIDE_JAW_LENGTH / 2, fsign * wide_y, 0),
+                  material="black")]
 
 
 MATERIALS = {"white": (0.9, 0.9, 0.9), "grey": (0.55, 0.55, 0.58), "dark": (0.25, 0.25, 0.28), "black": (0.08, 0.08, 0.08)}

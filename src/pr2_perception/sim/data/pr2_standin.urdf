@@ -236,34 +236,80 @@
   </link>
   <link name="left_gripper_l_finger_link">
     <inertial>
-      <origin xyz="0.04 0.006 0" rpy="0 0 0"/>
+      <origin xyz="0.0420634921 0.0219047619 0" rpy="0 0 0"/>
       <mass value="0.1"/>
-      <inertia ixx="8.33333e-06" ixy="0" ixz="0" iyy="6.08333e-05" iyz="0" izz="5.41667e-05"/>
+      <inertia ixx="4.02281e-05" ixy="0" ixz="0" iyy="4.73222e-05" iyz="0" izz="6.71336e-05"/>
     </inertial>
+    <contact>
+      <lateral_friction value="1.5"/>
+      <spinning_friction value="0.003"/>
+      <rolling_friction value="0"/>
+    </contact>
     <visual>
-      <origin xyz="0.04 0.006 0" rpy="0 0 0"/>
-      <geometry><box size="0.08 0.01 0.03"/></geometry>
+      <origin xyz="0.025 0.006 0" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.01 0.035"/></geometry>
       <material name="black"/>
     </visual>
     <collision>
-      <origin xyz="0.04 0.006 0" rpy="0 0 0"/>
-      <geometry><box size="0.08 0.01 0.03"/></geometry>
+      <origin xyz="0.025 0.006 0" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.01 0.035"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.045 0.025 0" rpy="0 0 0"/>
+      <geometry><box size="0.01 0.048 0.035"/></geometry>
+      <material name="black"/>
+    </visual>
+    <collision>
+      <origin xyz="0.045 0.025 0" rpy="0 0 0"/>
+      <geometry><box size="0.01 0.048 0.035"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.0675 0.045 0" rpy="0 0 0"/>
+      <geometry><box size="0.035 0.008 0.035"/></geometry>
+      <material name="black"/>
+    </visual>
+    <collision>
+      <origin xyz="0.0675 0.045 0" rpy="0 0 0"/>
+      <geometry><box size="0.035 0.008 0.035"/></geometry>
     </collision>
   </link>
   <link name="left_gripper_r_finger_link">
     <inertial>
-      <origin xyz="0.04 -0.006 0" rpy="0 0 0"/>
+      <origin xyz="0.0420634921 -0.0219047619 0" rpy="0 0 0"/>
       <mass value="0.1"/>
-      <inertia ixx="8.33333e-06" ixy="0" ixz="0" iyy="6.08333e-05" iyz="0" izz="5.41667e-05"/>
+      <inertia ixx="4.02281e-05" ixy="0" ixz="0" iyy="4.73222e-05" iyz="0" izz="6.71336e-05"/>
     </inertial>
+    <contact>
+      <lateral_friction value="1.5"/>
+      <spinning_friction value="0.003"/>
+      <rolling_friction value="0"/>
+    </contact>
     <visual>
-      <origin xyz="0.04 -0.006 0" rpy="0 0 0"/>
-      <geometry><box size="0.08 0.01 0.03"/></geometry>
+      <origin xyz="0.025 -0.006 0" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.01 0.035"/></geometry>
       <material name="black"/>
     </visual>
     <collision>
-      <origin xyz="0.04 -0.006 0" rpy="0 0 0"/>
-      <geometry><box size="0.08 0.01 0.03"/></geometry>
+      <origin xyz="0.025 -0.006 0" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.01 0.035"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.045 -0.025 0" rpy="0 0 0"/>
+      <geometry><box size="0.01 0.048 0.035"/></geometry>
+      <material name="black"/>
+    </visual>
+    <collision>
+      <origin xyz="0.045 -0.025 0" rpy="0 0 0"/>
+      <geometry><box size="0.01 0.048 0.035"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.0675 -0.045 0" rpy="0 0 0"/>
+      <geometry><box size="0.035 0.008 0.035"/></geometry>
+      <material name="black"/>
+    </visual>
+    <collision>
+      <origin xyz="0.0675 -0.045 0" rpy="0 0 0"/>
+      <geometry><box size="0.035 0.008 0.035"/></geometry>
     </collision>
   </link>
   <link name="left_gripper_tool_frame">
@@ -408,34 +454,80 @@
   </link>
   <link name="right_gripper_l_finger_link">
     <inertial>
-      <origin xyz="0.04 0.006 0" rpy="0 0 0"/>
+      <origin xyz="0.0420634921 0.0219047619 0" rpy="0 0 0"/>
       <mass value="0.1"/>
-      <inertia ixx="8.33333e-06" ixy="0" ixz="0" iyy="6.08333e-05" iyz="0" izz="5.41667e-05"/>
+      <inertia ixx="4.02281e-05" ixy="0" ixz="0" iyy="4.73222e-05" iyz="0" izz="6.71336e-05"/>
     </inertial>
+    <contact>
+      <lateral_friction value="1.5"/>
+      <spinning_friction value="0.003"/>
+      <rolling_friction value="0"/>
+    </contact>
     <visual>
-      <origin xyz="0.04 0.006 0" rpy="0 0 0"/>
-      <geometry><box size="0.08 0.01 0.03"/></geometry>
+      <origin xyz="0.025 0.006 0" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.01 0.035"/></geometry>
       <material name="black"/>
     </visual>
     <collision>
-      <origin xyz="0.04 0.006 0" rpy="0 0 0"/>
-      <geometry><box size="0.08 0.01 0.03"/></geometry>
+      <origin xyz="0.025 0.006 0" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.01 0.035"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.045 0.025 0" rpy="0 0 0"/>
+      <geometry><box size="0.01 0.048 0.035"/></geometry>
+      <material name="black"/>
+    </visual>
+    <collision>
+      <origin xyz="0.045 0.025 0" rpy="0 0 0"/>
+      <geometry><box size="0.01 0.048 0.035"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.0675 0.045 0" rpy="0 0 0"/>
+      <geometry><box size="0.035 0.008 0.035"/></geometry>
+      <material name="black"/>
+    </visual>
+    <collision>
+      <origin xyz="0.0675 0.045 0" rpy="0 0 0"/>
+      <geometry><box size="0.035 0.008 0.035"/></geometry>
     </collision>
   </link>
   <link name="right_gripper_r_finger_link">
     <inertial>
-      <origin xyz="0.04 -0.006 0" rpy="0 0 0"/>
+      <origin xyz="0.0420634921 -0.0219047619 0" rpy="0 0 0"/>
       <mass value="0.1"/>
-      <inertia ixx="8.33333e-06" ixy="0" ixz="0" iyy="6.08333e-05" iyz="0" izz="5.41667e-05"/>
+      <inertia ixx="4.02281e-05" ixy="0" ixz="0" iyy="4.73222e-05" iyz="0" izz="6.71336e-05"/>
     </inertial>
+    <contact>
+      <lateral_friction value="1.5"/>
+      <spinning_friction value="0.003"/>
+      <rolling_friction value="0"/>
+    </contact>
     <visual>
-      <origin xyz="0.04 -0.006 0" rpy="0 0 0"/>
-      <geometry><box size="0.08 0.01 0.03"/></geometry>
+      <origin xyz="0.025 -0.006 0" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.01 0.035"/></geometry>
       <material name="black"/>
     </visual>
     <collision>
-      <origin xyz="0.04 -0.006 0" rpy="0 0 0"/>
-      <geometry><box size="0.08 0.01 0.03"/></geometry>
+      <origin xyz="0.025 -0.006 0" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.01 0.035"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.045 -0.025 0" rpy="0 0 0"/>
+      <geometry><box size="0.01 0.048 0.035"/></geometry>
+      <material name="black"/>
+    </visual>
+    <collision>
+      <origin xyz="0.045 -0.025 0" rpy="0 0 0"/>
+      <geometry><box size="0.01 0.048 0.035"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.0675 -0.045 0" rpy="0 0 0"/>
+      <geometry><box size="0.035 0.008 0.035"/></geometry>
+      <material name="black"/>
+    </visual>
+    <collision>
+      <origin xyz="0.0675 -0.045 0" rpy="0 0 0"/>
+      <geometry><box size="0.035 0.008 0.035"/></geometry>
     </collision>
   </link>
   <link name="right_gripper_tool_frame">
@@ -559,7 +651,7 @@
     <child link="left_gripper_l_finger_link"/>
     <origin xyz="0.14 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="0" upper="0.045" effort="100" velocity="0.2"/>
+    <limit lower="0" upper="0.045" effort="40" velocity="0.2"/>
     <dynamics damping="1" friction="0"/>
   </joint>
   <joint name="left_gripper_r_finger_joint" type="prismatic">
@@ -567,7 +659,7 @@
     <child link="left_gripper_r_finger_link"/>
     <origin xyz="0.14 0 0" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="0" upper="0.045" effort="100" velocity="0.2"/>
+    <limit lower="0" upper="0.045" effort="40" velocity="0.2"/>
     <dynamics damping="1" friction="0"/>
   </joint>
   <joint name="left_gripper_tool_joint" type="fixed">
@@ -651,7 +743,7 @@
     <child link="right_gripper_l_finger_link"/>
     <origin xyz="0.14 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="0" upper="0.045" effort="100" velocity="0.2"/>
+    <limit lower="0" upper="0.045" effort="40" velocity="0.2"/>
     <dynamics damping="1" friction="0"/>
   </joint>
   <joint name="right_gripper_r_finger_joint" type="prismatic">
@@ -659,7 +751,7 @@
     <child link="right_gripper_r_finger_link"/>
     <origin xyz="0.14 0 0" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="0" upper="0.045" effort="100" velocity="0.2"/>
+    <limit lower="0" upper="0.045" effort="40" velocity="0.2"/>
     <dynamics damping="1" friction="0"/>
   </joint>
   <joint name="right_gripper_tool_joint" type="fixed">

@@ -1,0 +1,282 @@
+"""Tests for the ROS-free pick_place_routine (sim/manipulation.py, sim/grasp.py, sim/motion.py): grasp geometry
+from clusters, the success and knocked-over checks, and real picks in the pybullet world (IK-driven arm with
+position motors, friction grasp with the stepped fingers).
+
+The real-pick tests take their pick positions from ground-truth visible-surface centroids (the mean of the object's
+clean camera points: what a perfect cluster would give), to test manipulation apart from perception; the executor
+itself only sees that position and its own camera frame."""
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+p = pytest.importorskip("pybullet")
+
+from pr2_perception.scene_eval import true_surface_centroids  # noqa: E402
+from pr2_perception.sim import grasp as G  # noqa: E402
+from pr2_perception.sim.manipulation import (  # noqa: E402
+    PickPlaceExecutor, PickPlaceOutcome, drop_slots, in_dropbox, knocked_objects, run_scene,
+)
+from pr2_perception.sim.models import reset_model_pose  # noqa: E402
+from pr2_perception.sim.robot import REST  # noqa: E402
+from pr2_perception.sim.world import Simulator  # noqa: E402
+
+LEFT_BOX = (0.0, 0.71, 0.605)
+RIGHT_BOX = (0.0, -0.71, 0.605)
+
+
+def box_cluster(size, yaw, centre=(0.55, 0.1), table_z=0.61, spacing=0.003, noise=0.0, seed=0):
+    """Points a head camera sees of a box on the table: its top face and the side facing the robot (-x before
+    turning), turned by yaw about its centre."""
+    sx, sy, sz = size
+    rng = np.random.default_rng(seed)
+    u, v = np.meshgrid(np.arange(-sx / 2, sx / 2, spacing), np.arange(-sy / 2, sy / 2, spacing))
+    top = np.stack([u.ravel(), v.ravel(), np.full(u.size, table_z + sz)], axis=1)
+    w, h = np.meshgrid(np.arange(-sy / 2, sy / 2, spacing), np.arange(table_z, table_z + sz, spacing))
+    front = np.stack([np.full(w.size, -sx / 2), w.ravel(), h.ravel()], axis=1)
+    pts = np.concatenate([top, front])
+    c, s = math.cos(yaw), math.sin(yaw)
+    xy = pts[:, :2] @ np.array([[c, s], [-s, c]]) + np.asarray(centre)
+    pts = np.column_stack([xy, pts[:, 2]])
+    return pts + rng.normal(0.0, noise, pts.shape) if noise else pts
+
+
+def line_angle_error(a, b):
+    return abs(math.remainder(a - b, math.pi))
+
+
+# --- geometry --------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("yaw", [0.0, 0.4, -0.8, 1.2, math.pi / 2, 2.5])
+def test_grasp_yaw_across_the_narrow_side(yaw):
+    # soap: 0.119 x 0.148 (narrow along the box's x), seen with its front face (which alone would mislead PCA)
+    pts = box_cluster((0.119, 0.148, 0.105), yaw)
+    assert line_angle_error(G.grasp_yaw_from_cluster(pts), yaw) < 0.05
+    # long along x this time: the fingers close along the box's y
+    pts = box_cluster((0.20, 0.06, 0.10), yaw, noise=0.002)
+    assert line_angle_error(G.grasp_yaw_from_cluster(pts), yaw + math.pi / 2) < 0.05
+
+
+def test_grasp_yaw_range_and_xyzrgb_input():
+    pts = box_cluster((0.05, 0.12, 0.1), 0.3)
+    pts4 = np.column_stack([pts, np.zeros(len(pts))]).astype(np.float32)
+    yaw = G.grasp_yaw_from_cluster(pts4)
+    assert -math.pi / 2 < yaw <= math.pi / 2
+    assert line_angle_error(yaw, 0.3) < 0.05
+    with pytest.raises(ValueError):
+        G.grasp_yaw_from_cluster(np.zeros((2, 3)))
+
+
+def test_estimate_object_finds_footprint_among_noise_and_neighbours():
+    rng = np.random.default_rng(1)
+    table = np.column_stack([rng.uniform(0.35, 0.85, 40000), rng.uniform(-0.3, 0.4, 40000), np.full(40000, 0.61)])
+    target = box_cluster((0.06, 0.10, 0.12), 0.5, centre=(0.55, 0.1))
+    neighbour = box_cluster((0.1, 0.1, 0.2), 0.0, centre=(0.55, 0.27))
+    noise = np.column_stack([rng.uniform(0.35, 0.85, 300), rng.uniform(-0.3, 0.4, 300), rng.uniform(0.6, 0.9, 300)])
+    cloud = np.concatenate([table, target, neighbour, noise])
+    centroid = target.mean(axis=0)                      # biased towards the camera by the front face
+    est = G.estimate_object(cloud, centroid)
+    assert est.found
+    assert est.table_z == pytest.approx(0.61, abs=0.003)
+    assert est.top_z == pytest.approx(0.73, abs=0.005)
+    np.testing.assert_allclose(est.centre, (0.55, 0.1), atol=0.006)
+    assert line_angle_error(est.yaw, 0.5) < 0.05
+    assert est.width == pytest.approx(0.06, abs=0.008) and est.length == pytest.approx(0.10, abs=0.008)
+    assert len(est.obstacles) > 100                     # the neighbour, kept as an obstacle
+    assert not G.estimate_object(cloud, (0.75, -0.2, 0.65)).found
+
+
+def test_grasp_modes_and_heights():
+    assert G.grasp_mode(0.045) == "narrow" and G.grasp_mode(0.065) == "narrow"
+    assert G.grasp_mode(0.093) == "wide" and G.grasp_mode(0.147) == "wide"
+    assert G.grasp_mode(0.19) is None
+    # narrow: the object's top 3.4 cm above the tool frame; the fingertips stay above the table
+    assert G.grasp_height("narrow", 0.73, 0.61) == pytest.approx(0.73 - (G.TOOL_X - G.NARROW_TOP_X))
+    assert G.grasp_height("narrow", 0.64, 0.61) == pytest.approx(0.61 + G.TIP_ABOVE_TABLE_M + G.WIDE[1] - G.TOOL_X)
+    # wide: the narrow pads pass above the object
+    assert G.grasp_height("wide", 0.767, 0.61) > 0.767
+    # a too-wide object has no grasp
+    est = G.ObjectEstimate(True, np.array([0.5, 0.0]), 0.8, 0.61, 0.0, 0.2, 0.2,
+                           box_cluster((0.2, 0.2, 0.19), 0.0, centre=(0.5, 0.0)), np.zeros((0, 3)))
+    assert G.plan_grasp(est) is None
+
+
+def test_grasp_opening_shrinks_for_a_close_neighbour():
+    target = box_cluster((0.05, 0.06, 0.11), 0.0, centre=(0.5, 0.0))
+    lone = G.ObjectEstimate(True, np.array([0.5, 0.0]), 0.72, 0.61, 0.0, 0.05, 0.06, target, np.zeros((0, 3)))
+    assert G.plan_grasp(lone).opening == pytest.approx(0.09)
+    # a low box 9 cm away along the closing direction (x): the open fingertips would hit it; grasp across y or
+    # open less
+    wall = box_cluster((0.03, 0.2, 0.06), 0.0, centre=(0.59, 0.0))
+    crowded = G.ObjectEstimate(True, np.array([0.5, 0.0]), 0.72, 0.61, 0.0, 0.05, 0.06, target, wall)
+    plan = G.plan_grasp(crowded)
+    assert plan.collisions == 0
+    assert plan.opening < 0.09 or line_angle_error(plan.yaw, math.pi / 2) < 1e-6
+
+
+def test_gripper_constants_match_the_urdf():
+    sim = Simulator()
+    try:
+        robot = sim.robot
+        link = robot.links["left_gripper_l_finger_link"]
+        shapes = p.getCollisionShapeData(robot.body, link, physicsClientId=sim.client)
+        com = p.getDynamicsInfo(robot.body, link, physicsClientId=sim.client)[3]     # shapes are given from it
+        boxes = [(s[3][1], s[3][0], s[5][0] + com[0], s[5][1] + com[1]) for s in shapes]   # (y size, x size, x, y)
+        # inner faces (y - half thickness) and x ranges of the narrow pad and the wide jaw
+        spans = {round(x - sx / 2, 4): (round(x + sx / 2, 4), round(y - sy / 2, 4)) for sy, sx, x, y in boxes}
+        assert spans[G.NARROW[0]] == (G.NARROW[1], G.FINGER_GAP)
+        assert spans[G.WIDE[0]] == (G.WIDE[1], G.FINGER_GAP + G.WIDE_STEP)
+        robot.set_gripper("left", 0.0)
+        tool = np.asarray(robot.tool_pose("left").position)
+        finger = np.asarray(robot.link_pose("left_gripper_l_finger_link").position)
+        assert np.linalg.norm(tool - finger) == pytest.approx(G.TOOL_X, abs=1e-6)
+        assert G.WIDE_RANGE == pytest.approx((0.082, 0.172))
+    finally:
+        sim.close()
+
+
+def test_closing_yaw_orientation_turns_the_finger_axis():
+    for yaw in (0.0, 0.7, -1.2, math.pi / 2):
+        rot = np.asarray(p.getMatrixFromQuaternion(G.closing_yaw_orientation(yaw))).reshape(3, 3)
+        np.testing.assert_allclose(rot[:, 0], (0, 0, -1), atol=1e-6)                 # approach down
+        np.testing.assert_allclose(rot[:, 1], (math.cos(yaw), math.sin(yaw), 0), atol=1e-6)   # fingers' axis
+
+
+# --- success, knocked, slots -------------------------------------------------------------------------------------
+def test_in_dropbox_checks():
+    box_lo, box_hi = (-0.3, 0.56, 0.4), (0.3, 0.86, 0.6)
+    assert in_dropbox((-0.05, 0.65, 0.41), (0.05, 0.75, 0.52), box_lo, box_hi)
+    assert in_dropbox((-0.05, 0.65, 0.41), (0.05, 0.75, 0.64), box_lo, box_hi)        # sticks out, but inside
+    assert not in_dropbox((-0.05, 0.65, 0.61), (0.05, 0.75, 0.7), box_lo, box_hi)    # resting on top
+    assert not in_dropbox((0.25, 0.65, 0.41), (0.4, 0.75, 0.52), box_lo, box_hi)     # hanging over a wall
+    assert not in_dropbox((-0.05, -0.75, 0.41), (0.05, -0.65, 0.52), box_lo, box_hi)  # the other box
+
+
+def test_success_check_in_the_simulator():
+    """soap2 dropped into the left box counts for the left box only; soap on the table counts for none."""
+    with Simulator() as sim:
+        states = sim.load_scene(1)
+        reset_model_pose(sim.client, states["soap2"].body, (0.05, 0.7, 0.45))
+        sim.settle()
+        s = sim.object_states()
+        left, right, soap2, soap = s["dropbox_left"], s["dropbox_right"], s["soap2"], s["soap"]
+        assert in_dropbox(soap2.aabb_min, soap2.aabb_max, left.aabb_min, left.aabb_max)
+        assert not in_dropbox(soap2.aabb_min, soap2.aabb_max, right.aabb_min, right.aabb_max)
+        assert not in_dropbox(soap.aabb_min, soap.aabb_max, left.aabb_min, left.aabb_max)
+        assert not in_dropbox(soap.aabb_min, soap.aabb_max, right.aabb_min, right.aabb_max)
+        executor = PickPlaceExecutor(sim)
+        assert executor.dropbox_at(LEFT_BOX)[0] == "dropbox_left"
+        assert executor.dropbox_at(RIGHT_BOX)[0] == "dropbox_right"
+
+
+def _state(position, lo, hi):
+    return SimpleNamespace(position=position, aabb_min=lo, aabb_max=hi)
+
+
+def test_knocked_objects():
+    table = _state((0.6, 0, 0), (0.33, -0.455, 0.0), (0.87, 0.455, 0.61))
+    before = {"a": _state((0.5, 0, 0.61), (0.47, -0.03, 0.61), (0.53, 0.03, 0.7)),
+              "b": _state((0.6, 0.2, 0.61), (0.57, 0.17, 0.61), (0.63, 0.23, 0.7)),
+              "c": _state((0.6, -0.2, 0.61), (0.57, -0.23, 0.61), (0.63, -0.17, 0.7)),
+              "d": _state((0.0, 0.7, 0.41), (-0.03, 0.67, 0.41), (0.03, 0.73, 0.5))}      # already in a box
+    after = dict(before)
+    after["a"] = _state((0.51, 0.005, 0.61), (0.48, -0.025, 0.61), (0.54, 0.035, 0.7))    # 1.1 cm: not knocked
+    after["b"] = _state((0.63, 0.2, 0.61), (0.6, 0.17, 0.61), (0.66, 0.23, 0.7))          # 3 cm: knocked
+    after["c"] = _state((0.6, -0.2, 0.03), (0.57, -0.23, 0.0), (0.63, -0.17, 0.09))       # on the floor
+    after["d"] = _state((0.05, 0.7, 0.41), (0.02, 0.67, 0.41), (0.08, 0.73, 0.5))         # moved in its box
+    assert knocked_objects(before, after, ["a", "b", "c", "d"], table) == ["b", "c"]
+    assert knocked_objects(before, after, ["a", "b", "c", "d"], table, exclude={"b"}) == ["c"]
+
+
+def test_drop_slots_pack_from_the_ends_and_avoid_tall_items():
+    first = drop_slots([], 0.08, (-0.10, 0.20), 0.275)
+    assert abs(first[0][0]) == pytest.approx(0.195, abs=0.011)          # an end of the reachable range
+    tall = [(first[0][0], 0.08, 0.233)]                                # a standing snack box, out of the box
+    x, under = drop_slots(tall, 0.08, (-0.10, 0.20), 0.275)[0]
+    assert abs(x - first[0][0]) >= 0.16 and under == 0.0               # beside it, not on it
+    full = tall + [(-0.10, 0.08, 0.157), (0.08, 0.03, 0.10)]
+    x, under = drop_slots(full, 0.075, (-0.10, 0.20), 0.275)[0]
+    assert abs(x - first[0][0]) >= 0.15                                # on the low items rather than the tall one
+    assert under > 0
+
+
+# --- real picks ------------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def scene1():
+    sim = Simulator(seed=0)
+    sim.load_scene(1)
+    truth = true_surface_centroids(sim, sim.object_names())
+    yield sim, truth
+    sim.close()
+
+
+def _arm_home(sim, arm):
+    np.testing.assert_allclose(sim.robot.arm_joint_values(arm), REST[arm], atol=0.03)
+    assert abs(sim.robot.world_yaw()) < 0.01
+
+
+def test_bad_requests_fail_without_moving(scene1):
+    sim, _ = scene1
+    executor = PickPlaceExecutor(sim)
+    before = sim.sim_time_s
+    out = executor.execute("soap2", "middle", (0.5, 0.0, 0.7), LEFT_BOX)
+    assert isinstance(out, PickPlaceOutcome) and not out.success and "arm" in out.message
+    assert sim.sim_time_s == before
+
+
+def test_unreachable_pick_fails_cleanly(scene1):
+    """Far corner of the table on the other arm's side: no IK solution with the gripper down."""
+    sim, _ = scene1
+    out = PickPlaceExecutor(sim).execute("ghost", "left", (0.86, -0.44, 0.66), LEFT_BOX)
+    assert not out.success and "out of reach" in out.message
+    assert out.placed_body is None and not out.grasped and out.knocked == []
+    _arm_home(sim, "left")
+
+
+def test_nothing_at_the_pick_position_fails_cleanly(scene1):
+    """A reachable, empty spot: the arm goes down, the fingers close on nothing, it comes back home."""
+    sim, _ = scene1
+    start = sim.sim_time_s
+    out = PickPlaceExecutor(sim).execute("ghost", "left", (0.66, 0.32, 0.66), LEFT_BOX)
+    assert not out.success and "nothing grasped" in out.message
+    assert not out.grasped and out.placed_body is None and out.knocked == []
+    assert out.phases.get("close", 0) > 0                   # it did try
+    assert out.sim_time_s == pytest.approx(sim.sim_time_s - start)
+    _arm_home(sim, "left")
+    assert sim.robot.gripper_opening("left") < 0.01
+
+
+def test_pick_soap2_into_the_left_box_from_true_surface_centroid(scene1):
+    """One real pick: soap2 (scene 1, red -> left arm, left box), arm driven by its motors, joints within their
+    limits and speeds (no teleport), nothing else disturbed, under 20 s simulated."""
+    sim, truth = scene1
+    robot = sim.robot
+    names = robot.arm_joint_names("left")
+    limits = [(robot.joints[n].lower, robot.joints[n].upper) for n in names]
+    vmax = np.array([robot._max_velocity[n] for n in names])
+    trace = []
+    step = sim.step
+
+    def traced_step(seconds):
+        step(seconds)
+        trace.append((seconds, robot.arm_joint_values("left")))
+
+    sim.step = traced_step
+    try:
+        outcomes = run_scene(sim, [("soap2", "left", tuple(truth["soap2"]), LEFT_BOX)])
+    finally:
+        del sim.step
+    out = outcomes[0]
+    assert out.success, out.message
+    assert out.picked_name == "soap2" and out.grasped and not out.dropped
+    assert out.knocked == []
+    assert out.sim_time_s < 20.0
+    states = sim.object_states()
+    assert in_dropbox(states["soap2"].aabb_min, states["soap2"].aabb_max, states["dropbox_left"].aabb_min,
+                      states["dropbox_left"].aabb_max)
+    _arm_home(sim, "left")
+    q = np.array([t[1] for t in trace])
+    for k, (lo, hi) in enumerate(limits):
+        assert np.all(q[:, k] >= lo - 0.02) and np.all(q[:, k] <= hi + 0.02), names[k]
+    dq = np.abs(np.diff(q, axis=0)) / np.array([t[0] for t in trace[1:]])[:, None]
+    assert np.all(dq <= vmax * 1.2), "an arm joint moved faster than its limit (teleported?)"
