@@ -15,6 +15,8 @@
   <arg name="execute" default="false"/>
   <arg name="backend" default="auto"/>
   <arg name="min_confidence" default="0.6"/>
+  <!-- evaluation: pr2_sim writes pick outcomes (simulator truth) and an overhead PNG after each pick here -->
+  <arg name="report_dir" default=""/>
 
   <rosparam command="load" file="$(find pr2_perception)/config/pick_list_$(arg scene).yaml"/>
   <rosparam command="load" file="$(find pr2_perception)/config/dropbox.yaml"/>
@@ -28,6 +30,7 @@
     <param name="width" value="$(arg width)"/>
     <param name="height" value="$(arg height)"/>
     <param name="seed" value="$(arg seed)"/>
+    <param name="report_dir" value="$(arg report_dir)"/>
   </node>
 
   <node if="$(arg perception)" pkg="pr2_perception" type="perception_node" name="perception_node" output="screen"

@@ -3,7 +3,7 @@
 # pick_place_project.launch), wait for output_<n>.yaml, then score everything against the simulator's truth.
 # Variables: MODEL= (an existing model), MODELS_DIR= (another model library), CAPTURES= (per object, default 50),
 # SCENES= (default "1 2 3"), RESULTS= (default results/), JOBS= (capture processes, default 2),
-# SCENE_TIMEOUT= (seconds per scene, default 240).
+# SCENE_TIMEOUT= (seconds per scene, default 420), EXECUTE= (1: pick and place after the YAML, default; 0: YAML only).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 source tools/env.sh
@@ -12,7 +12,8 @@ MODEL=$(realpath -m "${MODEL:-$RESULTS/model.npz}")
 CAPTURES=${CAPTURES:-50}
 SCENES=${SCENES:-1 2 3}
 JOBS=${JOBS:-2}
-SCENE_TIMEOUT=${SCENE_TIMEOUT:-240}
+SCENE_TIMEOUT=${SCENE_TIMEOUT:-420}
+EXECUTE=${EXECUTE:-1}   # 1: pr2_mover calls pick_place_routine and the arm really picks and places
 MODELS_DIR=${MODELS_DIR:+$(realpath "$MODELS_DIR")}
 mkdir -p "$RESULTS"
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
@@ -33,16 +34,33 @@ export ROS_MASTER_URI="http://127.0.0.1:$ROS_PORT"
 status=0
 for scene in $SCENES; do
   out="$RESULTS/output_$scene.yaml"
-  rm -f "$out"
+  executed="$RESULTS/execution_$scene.yaml"
+  rm -f "$out" "$executed" "$RESULTS/scene_${scene}_after.png"
+  exec_args=()
+  [ "$EXECUTE" = 1 ] && exec_args=(execute:=true report_dir:="$RESULTS")
   echo "[demo] scene $scene: roslaunch pr2_perception pick_place_project.launch scene:=$scene"
   log="$RESULTS/scene_$scene.log"
   roslaunch --no-summary -p "$ROS_PORT" pr2_perception pick_place_project.launch scene:="$scene" \
-    model:="$MODEL" output_dir:="$RESULTS" models_dir:="$MODELS_DIR" >"$log" 2>&1 &
+    model:="$MODEL" output_dir:="$RESULTS" models_dir:="$MODELS_DIR" "${exec_args[@]}" >"$log" 2>&1 &
   launch_pid=$!
   start=$(date +%s)
-  while [ ! -f "$out" ] && kill -0 "$launch_pid" 2>/dev/null && [ $(( $(date +%s) - start )) -lt "$SCENE_TIMEOUT" ]; do
+  done_yet() {  # the YAML is written and, when executing, every request in it has an outcome
+    [ -f "$out" ] || return 1
+    [ "$EXECUTE" = 1 ] || return 0
+    python3 - "$out" "$executed" <<'PY'
+import sys, yaml
+try:
+    wanted = len((yaml.safe_load(open(sys.argv[1])) or {}).get("object_list") or [])
+    done = len((yaml.safe_load(open(sys.argv[2])) or {}).get("picks") or [])
+except OSError:
+    sys.exit(1)
+sys.exit(0 if done >= wanted else 1)
+PY
+  }
+  while ! done_yet && kill -0 "$launch_pid" 2>/dev/null && [ $(( $(date +%s) - start )) -lt "$SCENE_TIMEOUT" ]; do
     sleep 1
   done
+  sleep 2  # let the last service response reach pr2_mover before the launch goes down
   kill -INT "$launch_pid" 2>/dev/null; wait "$launch_pid" 2>/dev/null
   if [ -f "$out" ]; then
     echo "[demo] scene $scene: $out written after $(( $(date +%s) - start )) s"

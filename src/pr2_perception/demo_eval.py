@@ -66,13 +66,29 @@ def main(argv=None):
                 latencies.append(recognition.timings["total"])
             score.latency_ms = statistics.median(latencies) * 1000
             annotate(frame, recognition, results / f"scene_{scene}_clusters.png", camera.width)
-        summary["scenes"].append(score.summary())
+        entry = score.summary()
+        entry["execution"] = execution_summary(results / f"execution_{scene}.yaml")
+        summary["scenes"].append(entry)
     tmp = results / ".summary.json.tmp"
     tmp.write_text(json.dumps(summary, indent=2) + "\n")
     os.replace(tmp, results / "summary.json")
     print_table(summary)
     ok = all(s["correctly_labelled"] == s["pick_list_items"] and s["wrong_labels"] == 0 for s in summary["scenes"])
     return 0 if ok else 1
+
+
+def execution_summary(path):
+    """What pr2_sim reported for each pick (simulator truth), or None when the scene was not executed."""
+    if not path.exists():
+        return None
+    import yaml
+    picks = (yaml.safe_load(path.read_text()) or {}).get("picks") or []
+    times = [p["sim_time_s"] for p in picks]
+    return {"picks": len(picks), "placed_in_correct_box": sum(p["success"] for p in picks),
+            "dropped": sum(p["dropped"] for p in picks),
+            "knocked_over": sorted({name for p in picks for name in p["knocked"]}),
+            "sim_time_per_pick_median_s": statistics.median(times) if times else None,
+            "sim_time_per_pick_max_s": max(times) if times else None, "details": picks}
 
 
 def print_table(summary):
@@ -83,3 +99,14 @@ def print_table(summary):
         err = f"{mean * 1000:.1f} / {worst * 1000:.1f}" if mean is not None else "-"
         print(f"{s['scene']:>5} {s['pick_list_items']:>5} {s['correctly_labelled']:>7} {s['wrong_labels']:>5} "
               f"{s['missing']:>7} {err:>27} {s['perception_latency_ms']:>12.0f}")
+    executed = [s for s in summary["scenes"] if s.get("execution")]
+    if executed:
+        print(f"\n{'scene':>5} {'picks':>5} {'placed':>6} {'dropped':>7} {'knocked over':<24} "
+              f"{'sim s/pick median/max':>22}")
+        for s in executed:
+            e = s["execution"]
+            knocked = ", ".join(e["knocked_over"]) or "-"
+            t = (f"{e['sim_time_per_pick_median_s']:.1f} / {e['sim_time_per_pick_max_s']:.1f}"
+                 if e["picks"] else "-")
+            print(f"{s['scene']:>5} {e['picks']:>5} {e['placed_in_correct_box']:>6} {e['dropped']:>7} "
+                  f"{knocked:<24} {t:>22}")

@@ -37,6 +37,27 @@ class SceneFlow(unittest.TestCase):
                 self.assertTrue(item.correct, f"{item.name}: pick pose not within 3 cm of its centroid")
                 self.assertTrue(item.arm_ok and item.place_ok, f"{item.name}: wrong arm or place pose")
         self.assertEqual(score.n_correct, len(pick_list))
+        if rospy.get_param("~execute", False):
+            self.check_execution(scene, len(pick_list))
+
+    def check_execution(self, scene, n_items):
+        """With ~execute, every item must end in its dropbox (pr2_sim's outcome report: simulator truth)."""
+        import yaml
+        path = os.path.join(rospy.get_param("~output_dir"), f"execution_{scene}.yaml")
+        deadline = time.time() + 300
+        picks = []
+        while time.time() < deadline and not rospy.is_shutdown():
+            if os.path.exists(path):
+                with open(path) as f:
+                    picks = (yaml.safe_load(f) or {}).get("picks") or []
+                if len(picks) >= n_items:
+                    break
+            time.sleep(1.0)
+        self.assertEqual(len(picks), n_items, f"only {len(picks)} picks reported in {path}")
+        for pick in picks:
+            with self.subTest(pick=pick["object_name"]):
+                self.assertTrue(pick["success"], f"{pick['object_name']}: {pick['message']}")
+                self.assertEqual(pick["knocked"], [])
 
 
 if __name__ == "__main__":

@@ -5,14 +5,18 @@
   <arg name="scene"/>
   <arg name="model"/>
   <arg name="output_dir"/>
+  <arg name="execute" default="false"/>
   <include file="$(find pr2_perception)/launch/pick_place_project.launch">
     <arg name="scene" value="$(arg scene)"/>
     <arg name="model" value="$(arg model)"/>
     <arg name="output_dir" value="$(arg output_dir)"/>
     <arg name="rate" value="4.0"/>
+    <arg name="execute" value="$(arg execute)"/>
+    <arg name="report_dir" value="$(arg output_dir)" if="$(arg execute)"/>
   </include>
-  <test test-name="scene_$(arg scene)" pkg="pr2_perception" type="scene_check.py" time-limit="240">
+  <test test-name="scene_$(arg scene)" pkg="pr2_perception" type="scene_check.py" time-limit="420">
     <param name="scene" value="$(arg scene)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
+    <param name="execute" value="$(arg execute)"/>
   </test>
 </launch>

@@ -16,3 +16,13 @@ def test_scene_flow(scene, trained_model, tmp_path):
     out.mkdir()
     run_rostest(LAUNCH, tmp_path, [f"scene:={scene}", f"model:={trained_model}", f"output_dir:={out}"])
     assert (out / f"output_{scene}.yaml").exists()
+
+
+@needs_workspace
+def test_scene1_pick_and_place(trained_model, tmp_path):
+    """~execute: after the YAML, pr2_mover looks around, then calls pick_place_routine; all three items must end
+    in their dropboxes with nothing knocked over."""
+    out = tmp_path / "out"
+    out.mkdir()
+    run_rostest(LAUNCH, tmp_path, ["scene:=1", f"model:={trained_model}", f"output_dir:={out}", "execute:=true"])
+    assert (out / "execution_1.yaml").exists()

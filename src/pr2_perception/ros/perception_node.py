@@ -37,7 +37,10 @@ stable for ~stable_frames clouds. Pipeline params (see config/perception.yaml) a
 
 NODE_KEYS = {"model_path", "backend", "min_confidence", "output_dir", "stable_frames", "execute", "frame_id",
              "test_scene_num", "warn_period_s", "look_around", "turn_tolerance_rad", "turn_timeout_s"}
-SIDE_TABLE_YAWS = (1.5708, -1.5708)   # look at the left, then the right side table
+# Look at the left, then the right side table. Not the full +-pi/2: turning in place, the stand-in's tucked arm
+# sweeps into the main table's front edge at ~1.44 rad (measured); at 1.2 rad the side table and its dropbox fill
+# the view (~25k dropbox points) and nothing is touched.
+SIDE_TABLE_YAWS = (1.2, -1.2)
 STAGE_TOPICS = {"noise_filtered": "/pcl_noise_filtered", "downsampled": "/pcl_downsampled",
                 "passthrough": "/pcl_passthrough", "table": "/pcl_table", "objects": "/pcl_objects",
                 "cluster": "/pcl_cluster"}
@@ -261,9 +264,18 @@ class PerceptionNode:
         """Command the world joint and wait until /joint_states says the robot is there."""
         self.turn_pub.publish(Float64(yaw))
         deadline = rospy.Time.now() + rospy.Duration(self.config.turn_timeout_s)
+        last, still_since = None, rospy.Time.now()
         while not rospy.is_shutdown() and rospy.Time.now() < deadline:
-            if self.world_yaw is not None and abs(self.world_yaw - yaw) < self.config.turn_tolerance_rad:
+            current = self.world_yaw
+            if current is not None and abs(current - yaw) < self.config.turn_tolerance_rad:
                 return True
+            if current is not None and last is not None and abs(current - last) > 0.002:
+                still_since = rospy.Time.now()
+            elif (rospy.Time.now() - still_since).to_sec() > 5.0 and current is not None:
+                rospy.logwarn(f"perception_node: the robot stopped at world_joint {current:.2f} rad on its way to "
+                              f"{yaw:.2f} rad (blocked?)")
+                return False
+            last = current if current is not None else last
             rospy.sleep(0.1)
         rospy.logwarn(f"perception_node: the robot did not reach world_joint {yaw:.2f} rad in "
                       f"{self.config.turn_timeout_s:.0f} s")

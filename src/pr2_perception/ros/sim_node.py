@@ -14,6 +14,7 @@ from typing import Optional
 
 import rospy
 import tf2_ros
+import yaml
 from geometry_msgs.msg import TransformStamped
 from sensor_msgs.msg import Image, JointState, PointCloud2
 from std_msgs.msg import Float64
@@ -41,6 +42,7 @@ class SimNodeConfig:
     width: int = 640
     height: int = 480
     seed: int = 0
+    report_dir: Optional[str] = None   # evaluation: pick outcomes + an overhead PNG after each pick go here
 
     @classmethod
     def from_params(cls):
@@ -51,7 +53,8 @@ class SimNodeConfig:
                   noise=bool(rospy.get_param("~noise", d.noise)),
                   width=int(rospy.get_param("~width", d.width)),
                   height=int(rospy.get_param("~height", d.height)),
-                  seed=int(rospy.get_param("~seed", d.seed)))
+                  seed=int(rospy.get_param("~seed", d.seed)),
+                  report_dir=rospy.get_param("~report_dir", "") or None)
         if cfg.rate <= 0:
             raise ValueError(f"~rate must be > 0, got {cfg.rate}")
         if cfg.models_dir and not os.path.isdir(cfg.models_dir):
@@ -81,6 +84,11 @@ class SimNode:
         rospy.Service("~spawn_model", SpawnModel, self._spawn_model)
         rospy.Service("~capture_sample", CaptureSample, self._capture_sample)
         rospy.Service("~delete_model", DeleteModel, self._delete_model)
+        self._executor = None
+        self._outcomes = []
+        if self.sim.scene is not None and self.sim.scene.fixtures:  # a pick-and-place world, not the training one
+            from ..srv import PickPlace
+            rospy.Service("pick_place_routine", PickPlace, self._pick_place)
 
     # --- callbacks: store, never touch pybullet outside the lock ---
 
@@ -107,6 +115,46 @@ class SimNode:
                 return resp(PointCloud2(), False, "no training model: call spawn_model first")
             frame = self.sim.capture_sample()
         return resp(array_to_cloud_msg(frame.points, "world", rospy.Time.now()), True, f"{len(frame.points)} points")
+
+    def _pick_place(self, req):
+        """PickPlace.srv: the arm really moves in the simulation; success = the object ended in the right box.
+
+        The pick position is the request's (perception's), never the simulator's truth. The whole motion runs under
+        the lock (pybullet is single-threaded), so clouds pause while the arm moves.
+        """
+        from ..sim.manipulation import PickPlaceExecutor
+        from ..srv import PickPlaceResponse
+        pick = (req.pick_pose.position.x, req.pick_pose.position.y, req.pick_pose.position.z)
+        place = (req.place_pose.position.x, req.place_pose.position.y, req.place_pose.position.z)
+        if not all(math.isfinite(v) for v in pick + place) or req.arm_name.data not in ("left", "right"):
+            rospy.logwarn("pr2_sim: pick_place_routine: bad request for %r (arm %r, pick %s, place %s)",
+                          req.object_name.data, req.arm_name.data, pick, place)
+            return PickPlaceResponse(False)
+        with self.lock:
+            if self._executor is None:
+                self._executor = PickPlaceExecutor(self.sim)
+            outcome = self._executor.execute(req.object_name.data, req.arm_name.data, pick, place)
+        if self.config.report_dir:
+            self._report(outcome)
+        (rospy.loginfo if outcome.success else rospy.logwarn)(
+            "pr2_sim: pick_place_routine %s (%s arm): %s, %.1f s simulated%s", req.object_name.data,
+            req.arm_name.data, "placed" if outcome.success else f"failed: {outcome.message}", outcome.sim_time_s,
+            f"; knocked {outcome.knocked}" if outcome.knocked else "")
+        return PickPlaceResponse(bool(outcome.success))
+
+    def _report(self, outcome):
+        """Evaluation output (simulator truth, for make demo and tests): execution_<n>.yaml and an overhead PNG."""
+        from ..sim.snapshot import render_overhead
+        scene = self.sim.scene.test_scene_num or 0
+        entry = {"object_name": outcome.object_name, "arm": outcome.arm, "success": bool(outcome.success),
+                 "grasped": bool(outcome.grasped), "dropped": bool(outcome.dropped),
+                 "knocked": list(outcome.knocked), "sim_time_s": float(outcome.sim_time_s),
+                 "message": str(outcome.message)}
+        self._outcomes.append(entry)
+        path = os.path.join(self.config.report_dir, f"execution_{scene}.yaml")
+        _atomic_write_text(path, yaml.safe_dump({"picks": self._outcomes}, sort_keys=False))
+        with self.lock:
+            render_overhead(self.sim, os.path.join(self.config.report_dir, f"scene_{scene}_after.png"))
 
     def _delete_model(self, _req):
         with self.lock:
@@ -146,6 +194,14 @@ class SimNode:
             _transform("world", "base_footprint", base, stamp),
             _transform("world", "head_camera_link", camera, stamp),
             _transform("world", "head_camera_optical_frame", optical, stamp)])
+
+
+def _atomic_write_text(path, text):
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = f"{path}.tmp"
+    with open(tmp, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
 
 
 def _transform(parent, child, pose, stamp):

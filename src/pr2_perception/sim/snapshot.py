@@ -6,8 +6,23 @@ import time
 
 from PIL import Image
 
-from .camera import CameraConfig
+from .camera import CameraConfig, RgbdCamera
 from .world import SceneError, Simulator
+
+# an overhead view that shows the table and both dropboxes (for pictures after pick and place)
+OVERHEAD_POSITION = (0.25, 0.0, 2.6)
+OVERHEAD_CAMERA = CameraConfig(width=640, height=480, hfov_rad=1.3, noise=False, max_depth_m=4.5)
+
+
+def render_overhead(sim, path):
+    """Write a PNG of the scene seen from above (table, dropboxes and what is in them)."""
+    import pybullet as p
+    orientation = p.getQuaternionFromEuler([0.0, 1.5707, 0.0])  # +x forward rotated to look straight down
+    frame = RgbdCamera(OVERHEAD_CAMERA).render(sim.client, OVERHEAD_POSITION, orientation)
+    tmp = str(path) + ".tmp.png"
+    Image.fromarray(frame.rgb).save(tmp)
+    os.replace(tmp, path)
+    return path
 
 
 def build_parser():
