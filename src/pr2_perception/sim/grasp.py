@@ -260,7 +260,7 @@ def grasp_height(mode, top_z, table_z):
     return max(z, lowest)
 
 
-def finger_boxes(centre_xy, tool_z, yaw, opening):
+def finger_boxes(tool_z, opening):
     """The open fingers' (and the palm's) volumes at a grasp, as boxes (u_range, v_range, z_range) in the grasp
     frame (u along the closing direction from the centre, v across it)."""
     q = opening / 2
@@ -286,7 +286,7 @@ def count_in_fingers(points, centre_xy, tool_z, yaw, opening, margin_m=0.008, sw
     rel = pts[:, :2] - np.asarray(centre_xy)
     u, v, z = rel @ u_axis, rel @ v_axis, pts[:, 2]
     total = 0
-    for (u0, u1), (v0, v1), (z0, z1) in finger_boxes(centre_xy, tool_z, yaw, opening):
+    for (u0, u1), (v0, v1), (z0, z1) in finger_boxes(tool_z, opening):
         inside = ((u >= u0 - margin_m) & (u <= u1 + margin_m) & (v >= v0 - margin_m) & (v <= v1 + margin_m)
                   & (z >= z0 - margin_m) & (z <= z1 + sweep_up_m))
         total += int(inside.sum())

@@ -2,12 +2,21 @@
 drop it into a dropbox, in the pybullet world (the lead's ROS service wraps PickPlaceExecutor.execute).
 
 What the executor knows about the object comes from perception only: the requested pick position (the cluster
-centroid), the caller's grasp yaw if given, and a fresh camera frame cut around the pick position (grasp.py). The
-static map (tables, dropboxes: fixtures) is known, as a robot knows its workcell. Ground truth (object_states, contact
-points with the held body) is read for the outcome only: which body was picked, where it ended, what else moved.
+centroid), the caller's grasp yaw if given, and a fresh camera frame cut around the pick position (grasp.py): the
+object's footprint, top and grasp axis there, and everything else on the table as obstacles. The static map
+(tables, dropboxes: the scene's fixtures) is known, as a robot knows its workcell. Ground truth (object_states,
+contact points with the held body) is read for the outcome only: which body was picked, where it ended, what moved.
 
-Grasping is by contact and friction: the stepped fingers (see grasp.py) close on the object under their motors'
-force; no constraint attaches it. A grasp counts only if both fingers touch the same body.
+A pick: plan everything first (IK chains, collision checks; motion.py), so an unreachable pose fails before the
+arm moves; then turn and unfold the arm out of its rest pose (motion.Unfold), approach high above the object, open,
+come down, close, lift, carry round the shoulder to a free slot of the dropbox (placement.drop_slots), lower, open,
+and go back to rest the way it came. Every motion is position-motor targets stepped in simulation.
+
+Grasping is by contact and friction: the stepped fingers (grasp.py) close on the object under their motors' force;
+no constraint attaches it. A grasp counts only if both fingers touch the same body; the fingers closing fully or
+touching nothing ends the pick cleanly.
+
+Keep one executor per simulator: it remembers where it dropped earlier items (the camera cannot see the boxes).
 """
 import itertools
 import logging
@@ -51,15 +60,18 @@ class _Abort(Exception):
 
 
 class PickPlaceExecutor:
-    def __init__(self, sim, logger=None, speed_fraction=0.6, descend_speed=0.25, approach_speed=0.08,
-                 lift_speed=0.2, carry_speed=0.35):
+    def __init__(self, sim, logger=None, speed_fraction=0.6, free_speed_fraction=0.8, descend_speed=0.25,
+                 approach_speed=0.08, lift_speed=0.2, carry_speed=0.35, release_speed=0.3):
+        """speed_fraction: of each joint's velocity limit while holding an object; free_speed_fraction: with
+        empty hands. *_speed: tool speeds (m/s) of the Cartesian segments."""
         self.sim = sim
         self.robot = sim.robot
         self.log = logger or logging.getLogger(__name__)
         self.planner = ArmPlanner(sim.robot, sim.client)
         self.mover = ArmMover(sim, speed_fraction)
         self.descend_speed, self.approach_speed = descend_speed, approach_speed
-        self.lift_speed, self.carry_speed = lift_speed, carry_speed
+        self.lift_speed, self.carry_speed, self.release_speed = lift_speed, carry_speed, release_speed
+        self.free_speed_fraction = free_speed_fraction
         self._placed = defaultdict(list)         # dropbox name -> [(offset, half length, height)] dropped there
         self._unfolds = {}                       # (arm, heading) -> motion.Unfold (the static map is fixed)
         self._scene_obstacles = np.zeros((0, 3))
@@ -96,7 +108,7 @@ class PickPlaceExecutor:
         except _Abort as exc:
             out.message = str(exc)
             self._go_home(arm, out)
-        self.sim.settle(max_time_s=3.0)
+        self.sim.settle(max_time_s=2.0)
         self._evaluate(out, before, box)
         out.sim_time_s = self.sim.sim_time_s - start
         self.log.info("pick %s (%s arm): %s in %.1f s sim", object_name, arm, out.message, out.sim_time_s)
@@ -124,8 +136,8 @@ class PickPlaceExecutor:
         t = self.sim.sim_time_s
         self._leave_rest(arm, unfold)
         self.robot.command_gripper(arm, plan.opening)
-        self._follow(arm, motion["approach"], self.descend_speed)
-        self._follow(arm, motion["descend"], self.approach_speed)
+        self._follow(arm, motion["approach"], self.descend_speed, free=True)
+        self._follow(arm, motion["descend"], self.approach_speed, free=True)
         out.phases["reach"] = self.sim.sim_time_s - t
 
         t = self.sim.sim_time_s
@@ -149,10 +161,10 @@ class PickPlaceExecutor:
             out.dropped = True
             raise _Abort(f"dropped the object while carrying it ({lost})")
         t = self.sim.sim_time_s
-        self._follow(arm, motion["lower"], self.lift_speed)
+        self._follow(arm, motion["lower"], self.release_speed)
         self.mover.gripper(arm, G.FINGER_TRAVEL * 2, max_s=0.6)
-        self.sim.step(0.3)
-        self._follow(arm, motion["lower"][::-1], self.lift_speed)
+        self.sim.step(0.2)
+        self._follow(arm, motion["lower"][::-1], self.release_speed, free=True)
         out.phases["release"] = self.sim.sim_time_s - t
         self._placed[box[0]].append(motion["slot"])
         out.message = "placed"
@@ -204,7 +216,8 @@ class PickPlaceExecutor:
     def _leave_rest(self, arm, unfold):
         yaw0 = self.robot.world_yaw()
         self.mover.turn(yaw0 + unfold.turn)
-        self.mover.follow(arm, [self.robot.arm_joint_values(arm), list(unfold.exit), list(unfold.ready)])
+        self.mover.follow(arm, [self.robot.arm_joint_values(arm), list(unfold.exit), list(unfold.ready)],
+                          speed_fraction=self.free_speed_fraction)
         self.mover.turn(yaw0)
 
     def _plan_motion(self, arm, plan, table_z, box, length):
@@ -312,9 +325,10 @@ class PickPlaceExecutor:
                     return best
         return best
 
-    def _follow(self, arm, qs, speed, monitor=None):
+    def _follow(self, arm, qs, speed, monitor=None, free=False):
         tool = self.planner.tool_positions(arm, qs) if speed else None
-        return self.mover.follow(arm, qs, cartesian_speed=speed, tool_path=tool, monitor=monitor)
+        return self.mover.follow(arm, qs, cartesian_speed=speed, tool_path=tool, monitor=monitor,
+                                 speed_fraction=self.free_speed_fraction if free else None)
 
     def _go_home(self, arm, out, to_ready=None):
         """Back to the rest pose the way the arm left it (ready, turn, exit, rest, turn back)."""
@@ -324,13 +338,15 @@ class PickPlaceExecutor:
         unfold = self._unfold(arm)
         if max(abs(a - b) for a, b in zip(here, rest)) > 0.02:
             if unfold is None:
-                self.mover.follow(arm, [here, rest])
+                self.mover.follow(arm, [here, rest], speed_fraction=self.free_speed_fraction)
             else:
                 path = to_ready or self.planner.plan_path(arm, here, list(unfold.ready), self._fixture_bodies())
-                self.mover.follow(arm, [here] + list((path or [here, list(unfold.ready)])[1:]))
+                self.mover.follow(arm, [here] + list((path or [here, list(unfold.ready)])[1:]),
+                                  speed_fraction=self.free_speed_fraction)
                 yaw0 = self.robot.world_yaw()
                 self.mover.turn(yaw0 + unfold.turn)
-                self.mover.follow(arm, [self.robot.arm_joint_values(arm), list(unfold.exit), rest])
+                self.mover.follow(arm, [self.robot.arm_joint_values(arm), list(unfold.exit), rest],
+                                  speed_fraction=self.free_speed_fraction)
                 self.mover.turn(yaw0)
         self.robot.command_gripper(arm, 0.0)
         out.phases["home"] = self.sim.sim_time_s - t

@@ -321,12 +321,13 @@ class ArmMover:
         return np.array([self.robot._max_velocity[n] for n in self.robot.arm_joint_names(side)])
 
     def follow(self, side, qs: Sequence[Sequence[float]], cartesian_speed=None, tool_path=None, settle_tol=0.01,
-               settle_max_s=1.0, monitor=None):
+               settle_max_s=1.0, monitor=None, speed_fraction=None):
         """Drive through the joint configurations qs (the first is where the arm is now), each segment timed by
-        the slowest joint at speed_fraction of its limit, or by cartesian_speed (m/s) along tool_path.
+        the slowest joint at speed_fraction (default: the mover's) of its limit, or by cartesian_speed (m/s) along
+        tool_path when that is slower.
         monitor(): called every control tick; returning a string aborts the motion with that reason.
         Returns None, or the abort reason."""
-        vmax = self._vmax(side) * self.speed_fraction
+        vmax = self._vmax(side) * (speed_fraction or self.speed_fraction)
         current = np.asarray(qs[0], dtype=np.float64)
         for k, target in enumerate(qs[1:], start=1):
             target = np.asarray(target, dtype=np.float64)
