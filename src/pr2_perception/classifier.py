@@ -21,7 +21,6 @@ import io
 import json
 import os
 import platform
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +34,7 @@ from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
+from .atomic import atomic_write_bytes
 from .config import ConfigError
 from .features import FeatureConfig
 
@@ -195,8 +195,8 @@ class ObjectClassifier:
             "versions": library_versions(), "cross_validation": self.cv_scores_,
             "probes": _probe_outputs(self.pipeline, probe_features),
         }
-        _atomic_write(path, model_bytes)
-        _atomic_write(sidecar_path(path), (json.dumps(sidecar, indent=2) + "\n").encode())
+        atomic_write_bytes(path, model_bytes)
+        atomic_write_bytes(sidecar_path(path), (json.dumps(sidecar, indent=2) + "\n").encode())
         return sidecar
 
     @classmethod
@@ -370,24 +370,6 @@ def _verify_probes(path, classifier, probes, sidecar):
             f"{path}: refitting here does not reproduce the saved model (labels equal: {same_labels}; max difference "
             f"decision {gaps[0]:.3g}, probability {gaps[1]:.3g}); saved with {sidecar['versions']}, "
             f"here {library_versions()}")
-
-
-def _atomic_write(path, data):
-    """Write to a temp file in the same directory, fsync, then os.replace: readers see the old or the new file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 __all__ = ["ObjectClassifier", "ModelError", "ModelLoadError", "ConfusionMatrices", "UNKNOWN_LABEL",

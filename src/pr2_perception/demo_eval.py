@@ -2,11 +2,11 @@
 each scene's clusters, and write results/summary.json plus a printed table (the end of `make demo`)."""
 import argparse
 import json
-import os
 import statistics
 import sys
 from pathlib import Path
 
+from .atomic import atomic_write_text
 from .classifier import ModelError, ObjectClassifier
 from .config import PipelineConfig
 from .pick_place import output_filename, parse_dropboxes, parse_pick_list
@@ -69,9 +69,7 @@ def main(argv=None):
         entry = score.summary()
         entry["execution"] = execution_summary(results / f"execution_{scene}.yaml")
         summary["scenes"].append(entry)
-    tmp = results / ".summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2) + "\n")
-    os.replace(tmp, results / "summary.json")
+    atomic_write_text(results / "summary.json", json.dumps(summary, indent=2) + "\n")
     print_table(summary)
     ok = all(s["correctly_labelled"] == s["pick_list_items"] and s["wrong_labels"] == 0 for s in summary["scenes"])
     return 0 if ok else 1

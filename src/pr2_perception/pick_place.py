@@ -8,8 +8,6 @@ ROS-free: the node turns a PickPlaceRequestData into the PickPlace.srv fields an
 import logging
 import math
 import numbers
-import os
-import tempfile
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +15,8 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 import yaml
+
+from .atomic import atomic_write_text
 
 # The RoboND set-up: red items go to the dropbox named "left" (left arm), green ones to "right" (right arm).
 # Override with plan_pick_place(..., arm_for_group=...) for other worlds.
@@ -209,21 +209,7 @@ def send_to_yaml(path, dict_list) -> Path:
     """Write {"object_list": dict_list} atomically: readers (and a crash) see the old file or the new one, whole."""
     path = Path(path)
     text = yaml.safe_dump({"object_list": list(dict_list)}, sort_keys=False, default_flow_style=False)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; the result is for the grader and other users to read
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    atomic_write_text(path, text)
     return path
 
 

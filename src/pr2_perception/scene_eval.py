@@ -5,7 +5,6 @@ path never does. An item is correctly labelled when its pick pose lies within `m
 surface centroid of the object it names, and closer to it than to any other object; when the nearest object is
 another one, the perception labelled that object with this item's name (a wrong label).
 """
-import os
 from dataclasses import asdict, dataclass, field
 from typing import Dict, List, Optional
 
@@ -13,6 +12,7 @@ import numpy as np
 import yaml
 from PIL import Image, ImageDraw
 
+from .atomic import atomic_write
 from .pick_place import ARM_FOR_GROUP
 
 
@@ -124,7 +124,4 @@ def annotate(frame, recognition, path, width):
         text = f"{obj.label} {obj.confidence:.2f}"
         draw.rectangle((box[0], max(0, box[1] - 12), box[0] + 7 * len(text), box[1]), fill=(0, 0, 0))
         draw.text((box[0] + 1, max(0, box[1] - 12)), text, fill=colour)
-    tmp = str(path) + ".tmp.png"
-    image.save(tmp)
-    os.replace(tmp, path)  # atomic: a reader never sees half a PNG
-    return path
+    return atomic_write(path, lambda f: image.save(f, format="PNG"))

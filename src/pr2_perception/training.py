@@ -17,7 +17,6 @@ train_svm can recompute features with other options (bins, HSV/RGB, shape) witho
 import dataclasses
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import List, Optional, Sequence
@@ -25,6 +24,7 @@ from typing import List, Optional, Sequence
 import numpy as np
 import yaml
 
+from .atomic import atomic_write  # noqa: F401  (re-exported: training_fit and tests use it from here)
 from .config import ConfigError, PassthroughLimit, PipelineConfig
 from .features import FeatureConfig, extract_features
 from .pipeline import PerceptionPipeline
@@ -318,26 +318,6 @@ def _split_clusters(path, points, offsets, n):
             or points.shape[1:] != (4,)):
         raise TrainingSetError(f"{path}: cluster_offsets do not split cluster_points into {n} clusters")
     return np.split(points, offsets[1:-1])
-
-
-def atomic_write(path, write):
-    """write(file object) into a temp file next to `path`, fsync, os.replace; on any error the temp file is
-    removed and `path` is untouched."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 __all__ = ["TrainingSet", "TrainingSetError", "SampleExtractor", "training_pipeline_config", "read_model_names",

@@ -317,9 +317,9 @@ def test_interrupted_write_keeps_the_old_file_and_leaves_no_temp(tmp_path, monke
             f = real_fdopen(*args, **kwargs)
             f.write = crash
             return f
-        monkeypatch.setattr(pp.os, "fdopen", fdopen)
+        monkeypatch.setattr(os, "fdopen", fdopen)
     else:
-        monkeypatch.setattr(pp.os, failing, crash)
+        monkeypatch.setattr(os, failing, crash)
     with pytest.raises(OSError, match="simulated crash"):
         send_to_yaml(path, [{"test_scene_num": 1}])
     monkeypatch.undo()

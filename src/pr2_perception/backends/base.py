@@ -61,6 +61,15 @@ def xyz_of(points):
     return np.ascontiguousarray(points[:, :3], dtype=np.float32)
 
 
+def normal_neighbourhood(radius_m, max_nn):
+    """(radius_m, max_nn) for normal estimation: exactly one must be set (python-pcl returns an empty cloud when
+    both are, so neither backend offers the combination)."""
+    radius_m, max_nn = float(radius_m or 0), int(max_nn or 0)
+    if (radius_m > 0) == (max_nn > 0):
+        raise ValueError(f"estimate_normals: set exactly one of radius_m ({radius_m}) and max_nn ({max_nn})")
+    return radius_m, max_nn
+
+
 def numpy_passthrough_mask(points, axis, min_m, max_m):
     values = np.asarray(points)[:, AXES[axis]]
     return (values >= min_m) & (values <= max_m)

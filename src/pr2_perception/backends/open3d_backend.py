@@ -6,7 +6,8 @@ tolerance graph, exactly PCL's EuclideanClusterExtraction.
 """
 import numpy as np
 
-from .base import Backend, VoxelGridResult, numpy_passthrough_mask, numpy_voxel_grid, order_clusters, trace_voxels, xyz_of
+from .base import (Backend, VoxelGridResult, normal_neighbourhood, numpy_passthrough_mask, numpy_voxel_grid,
+                   order_clusters, trace_voxels, xyz_of)
 
 import open3d as o3d  # noqa: E402
 
@@ -90,9 +91,7 @@ class Open3dBackend(Backend):
 
     def estimate_normals(self, points, radius_m, max_nn, viewpoint):
         xyz = xyz_of(points)
-        radius_m, max_nn = float(radius_m or 0), int(max_nn or 0)
-        if (radius_m > 0) == (max_nn > 0):
-            raise ValueError(f"estimate_normals: set exactly one of radius_m ({radius_m}) and max_nn ({max_nn})")
+        radius_m, max_nn = normal_neighbourhood(radius_m, max_nn)
         if len(xyz) == 0:
             return np.empty((0, 3), dtype=np.float32)
         search = (o3d.geometry.KDTreeSearchParamRadius(radius_m) if radius_m > 0

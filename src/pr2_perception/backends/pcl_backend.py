@@ -7,7 +7,8 @@ and return indices natively.
 """
 import numpy as np
 
-from .base import AXES, Backend, VoxelGridResult, numpy_voxel_grid, order_clusters, trace_voxels, xyz_of
+from .base import (AXES, Backend, VoxelGridResult, normal_neighbourhood, numpy_voxel_grid, order_clusters,
+                   trace_voxels, xyz_of)
 
 import pcl  # noqa: E402  (ImportError here means "backend unavailable"; get_backend reports it)
 
@@ -99,9 +100,7 @@ class PclBackend(Backend):
 
     def estimate_normals(self, points, radius_m, max_nn, viewpoint):
         xyz = xyz_of(points)
-        radius_m, max_nn = float(radius_m or 0), int(max_nn or 0)
-        if (radius_m > 0) == (max_nn > 0):
-            raise ValueError(f"estimate_normals: set exactly one of radius_m ({radius_m}) and max_nn ({max_nn})")
+        radius_m, max_nn = normal_neighbourhood(radius_m, max_nn)
         if len(xyz) == 0:
             return np.empty((0, 3), dtype=np.float32)
         ne = pcl.PointCloud(xyz).make_NormalEstimation()

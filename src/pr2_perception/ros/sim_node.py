@@ -19,6 +19,7 @@ from geometry_msgs.msg import TransformStamped
 from sensor_msgs.msg import Image, JointState, PointCloud2
 from std_msgs.msg import Float64
 
+from ..atomic import atomic_write_text
 from ..cloud import array_to_cloud_msg
 from ..sim.camera import CameraConfig
 from ..sim.models import ModelError
@@ -152,7 +153,7 @@ class SimNode:
                  "message": str(outcome.message)}
         self._outcomes.append(entry)
         path = os.path.join(self.config.report_dir, f"execution_{scene}.yaml")
-        _atomic_write_text(path, yaml.safe_dump({"picks": self._outcomes}, sort_keys=False))
+        atomic_write_text(path, yaml.safe_dump({"picks": self._outcomes}, sort_keys=False))
         with self.lock:
             render_overhead(self.sim, os.path.join(self.config.report_dir, f"scene_{scene}_after.png"))
 
@@ -194,14 +195,6 @@ class SimNode:
             _transform("world", "base_footprint", base, stamp),
             _transform("world", "head_camera_link", camera, stamp),
             _transform("world", "head_camera_optical_frame", optical, stamp)])
-
-
-def _atomic_write_text(path, text):
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = f"{path}.tmp"
-    with open(tmp, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
 
 
 def _transform(parent, child, pose, stamp):

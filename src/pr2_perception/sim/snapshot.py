@@ -6,6 +6,7 @@ import time
 
 from PIL import Image
 
+from ..atomic import atomic_write
 from .camera import CameraConfig, RgbdCamera
 from .world import SceneError, Simulator
 
@@ -19,10 +20,7 @@ def render_overhead(sim, path):
     import pybullet as p
     orientation = p.getQuaternionFromEuler([0.0, 1.5707, 0.0])  # +x forward rotated to look straight down
     frame = RgbdCamera(OVERHEAD_CAMERA).render(sim.client, OVERHEAD_POSITION, orientation)
-    tmp = str(path) + ".tmp.png"
-    Image.fromarray(frame.rgb).save(tmp)
-    os.replace(tmp, path)
-    return path
+    return atomic_write(path, lambda f: Image.fromarray(frame.rgb).save(f, format="PNG"))
 
 
 def build_parser():
@@ -52,9 +50,7 @@ def main(argv=None):
                 elapsed = time.perf_counter() - tick
                 stem = sim.scene.name if sim.scene.test_scene_num is None else f"scene_{sim.scene.test_scene_num}"
                 path = os.path.join(args.out, f"{stem}.png")
-                tmp = path + ".tmp.png"
-                Image.fromarray(frame.rgb).save(tmp)
-                os.replace(tmp, path)  # atomic: a reader never sees half a PNG
+                atomic_write(path, lambda f: Image.fromarray(frame.rgb).save(f, format="PNG"))
         except (SceneError, ValueError) as exc:
             print(f"render_scene: {exc}", file=sys.stderr)
             return 2
