@@ -5,8 +5,8 @@ in a launch file fails at start-up instead of silently using a default.
 """
 import dataclasses
 import math
-from dataclasses import dataclass, field
-from typing import List, Optional, Tuple
+from dataclasses import dataclass
+from typing import Optional, Tuple
 
 import yaml
 
@@ -211,6 +211,3 @@ def _section(cls, data, key, required=False):
 
 __all__ = ["PipelineConfig", "OutlierRemovalConfig", "VoxelGridConfig", "PassthroughLimit", "PlaneConfig",
            "ClusteringConfig", "ConfigError", "FILTER_STAGES", "BACKENDS"]
-
-# keep `field` and `List` importable for subclasses written against this module
-_ = (field, List)

@@ -20,10 +20,10 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ..classifier import ModelError, ObjectClassifier
 from ..cloud import CloudFormatError, array_to_cloud_msg, cloud_msg_to_array, make_points
-from ..config import ConfigError, PipelineConfig
-from ..pick_place import (Detection, PickListError, ResultStabilizer, make_yaml_dict, output_filename,
-                          parse_dropboxes, parse_pick_list, plan_pick_place, send_to_yaml)
 from ..collision_map import CollisionMap
+from ..config import ConfigError, PipelineConfig
+from ..pick_place import (Detection, PickListError, ResultStabilizer, output_filename,
+                          parse_dropboxes, parse_pick_list, plan_pick_place, send_to_yaml)
 from ..pipeline import PerceptionPipeline
 from ..recognition import ObjectRecognizer
 
@@ -364,4 +364,4 @@ def main(argv=None):
     return 0
 
 
-__all__ = ["PerceptionNode", "PerceptionNodeConfig", "main", "make_yaml_dict"]
+__all__ = ["PerceptionNode", "PerceptionNodeConfig", "main"]
