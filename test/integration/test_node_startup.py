@@ -27,7 +27,8 @@ def test_pr2_sim_bad_params_are_fatal_and_clear(master, params, expected):
     assert "Traceback" not in proc.stdout, proc.stdout
 
 
-@pytest.mark.parametrize("script", ["pr2_sim", "synthetic_camera", "run_pipeline", "render_scene"])
+@pytest.mark.parametrize("script", ["pr2_sim", "perception_node", "synthetic_camera", "run_pipeline", "render_scene",
+                                    "evaluate_scenes", "feature_capture.py", "train_svm.py"])
 def test_help_without_master(script):
     env = dict(os.environ, ROS_MASTER_URI="http://127.0.0.1:9")  # nothing listens there
     proc = _run(env, script, "--help", timeout=60)
