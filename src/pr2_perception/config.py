@@ -8,7 +8,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
-import yaml
+from .yaml_file import read_yaml
 
 FILTER_STAGES = ("outlier_removal", "voxel_grid", "passthrough")
 BACKENDS = ("auto", "pcl", "open3d")
@@ -141,13 +141,7 @@ class PipelineConfig:
 
     @classmethod
     def from_yaml(cls, path):
-        try:
-            with open(path) as f:
-                data = yaml.safe_load(f)
-        except OSError as exc:
-            raise ConfigError(f"cannot read pipeline config {path}: {exc.strerror}") from exc
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"pipeline config {path} is not valid YAML: {exc}") from exc
+        data = read_yaml(path, ConfigError, "pipeline config")
         if data is not None and not isinstance(data, dict):
             raise ConfigError(f"pipeline config {path}: expected a mapping at the top level")
         try:

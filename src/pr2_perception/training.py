@@ -22,12 +22,12 @@ from pathlib import Path
 from typing import List, Optional, Sequence
 
 import numpy as np
-import yaml
 
 from .atomic import atomic_write  # noqa: F401  (re-exported: training_fit and tests use it from here)
 from .config import ConfigError, PassthroughLimit, PipelineConfig
 from .features import FeatureConfig, extract_features
 from .pipeline import PerceptionPipeline
+from .yaml_file import read_yaml
 
 FORMAT = "pr2_perception.training_set"
 FORMAT_VERSION = 1
@@ -94,13 +94,7 @@ def read_model_names(specs: Sequence[str]) -> List[str]:
 
 
 def _pick_list_names(path):
-    try:
-        with open(path) as f:
-            data = yaml.safe_load(f)
-    except OSError as exc:
-        raise ConfigError(f"cannot read pick list {path}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"pick list {path} is not valid YAML: {exc}") from None
+    data = read_yaml(path, ConfigError, "pick list")
     items = data.get("object_list") if isinstance(data, dict) else None
     if not isinstance(items, list) or not items:
         raise ConfigError(f"pick list {path}: expected object_list: [{{name: ..., group: ...}}, ...]")
@@ -116,13 +110,7 @@ def _pick_list_names(path):
 def read_feature_config(path, base: Optional[FeatureConfig] = None) -> FeatureConfig:
     """A FeatureConfig from YAML: its fields at the top level or under a `features:` key; missing fields keep
     `base`'s values."""
-    try:
-        with open(path) as f:
-            data = yaml.safe_load(f) or {}
-    except OSError as exc:
-        raise ConfigError(f"cannot read feature config {path}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"feature config {path} is not valid YAML: {exc}") from None
+    data = read_yaml(path, ConfigError, "feature config") or {}
     if isinstance(data, dict) and "features" in data:
         data = data["features"]
     if not isinstance(data, dict):

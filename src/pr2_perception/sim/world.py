@@ -13,8 +13,8 @@ from typing import Dict, Optional, Tuple
 
 import numpy as np
 import pybullet as p
-import yaml
 
+from ..yaml_file import read_yaml
 from .camera import CameraConfig, RgbdCamera, RgbdFrame
 from .models import ModelLibrary, model_pose
 from .robot import Pr2Standin
@@ -54,13 +54,7 @@ class SceneSpec:
     def load(cls, name_or_path):
         """A scene by name (`test1`, `1`) from config/worlds/, or by path to a YAML file."""
         path = world_path(name_or_path)
-        try:
-            with open(path) as f:
-                data = yaml.safe_load(f)
-        except OSError as exc:
-            raise SceneError(f"cannot read world {path}: {exc.strerror}") from exc
-        except yaml.YAMLError as exc:
-            raise SceneError(f"world {path} is not valid YAML: {exc}") from exc
+        data = read_yaml(path, SceneError, "world")
         try:
             return cls.from_dict(data, path)
         except SceneError as exc:
