@@ -17,8 +17,15 @@ generate_messages(DEPENDENCIES std_msgs sensor_msgs geometry_msgs)
 
 catkin_package(CATKIN_DEPENDS message_runtime std_msgs sensor_msgs geometry_msgs)
 
-file(GLOB PR2_PERCEPTION_SCRIPTS ${PROJECT_SOURCE_DIR}/scripts/*)
-catkin_install_python(PROGRAMS ${PR2_PERCEPTION_SCRIPTS}
+catkin_install_python(PROGRAMS
+  scripts/evaluate_scenes
+  scripts/feature_capture.py
+  scripts/perception_node
+  scripts/pr2_sim
+  scripts/render_scene
+  scripts/run_pipeline
+  scripts/synthetic_camera
+  scripts/train_svm.py
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 
 install(DIRECTORY launch config

@@ -18,9 +18,8 @@ sys.path.insert(0, os.path.join(HERE, "..", "src"))
 
 import numpy as np  # noqa: E402
 
-from pr2_perception.config import PipelineConfig  # noqa: E402
-from pr2_perception.training import read_model_names  # noqa: E402
-from pr2_perception.training_capture import CaptureSettings, capture_training_set  # noqa: E402
+from pr2_perception.perception.config import PipelineConfig  # noqa: E402
+from pr2_perception.training.capture import CaptureSettings, capture_training_set, read_model_names  # noqa: E402
 
 
 def main(argv=None):

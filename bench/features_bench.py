@@ -15,10 +15,10 @@ sys.path.insert(0, os.path.join(HERE, "..", "src"))
 
 import numpy as np  # noqa: E402
 
-from pr2_perception.backends import available_backends, get_backend  # noqa: E402
-from pr2_perception.features import FeatureConfig, compute_color_histograms, extract_features  # noqa: E402
-from pr2_perception.pipeline import PerceptionPipeline  # noqa: E402
-from pr2_perception.synthetic import Box, render_tabletop  # noqa: E402
+from pr2_perception.perception.backends import available_backends, get_backend  # noqa: E402
+from pr2_perception.perception.features import FeatureConfig, compute_color_histograms, extract_features  # noqa: E402
+from pr2_perception.perception.pipeline import PerceptionPipeline  # noqa: E402
+from pr2_perception.sim.synthetic import Box, render_tabletop  # noqa: E402
 
 
 def main(argv=None):

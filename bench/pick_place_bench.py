@@ -24,26 +24,25 @@ ROOT = os.path.normpath(os.path.join(HERE, ".."))
 sys.path.insert(0, os.path.join(ROOT, "src"))
 
 import numpy as np  # noqa: E402
-import yaml  # noqa: E402
 
-from pr2_perception.pick_place import (  # noqa: E402
-    Detection, centroid, parse_dropboxes, parse_pick_list, plan_pick_place,
-)
-from pr2_perception.sim.grasp import grasp_yaw_from_cluster  # noqa: E402
-from pr2_perception.scene_eval import true_surface_centroids  # noqa: E402
-from pr2_perception.sim.manipulation import PickPlaceExecutor, in_dropbox  # noqa: E402
+from pr2_perception.manipulation.pick_list import read_dropboxes, read_pick_list  # noqa: E402
+from pr2_perception.manipulation.pick_place import Detection, centroid, plan_pick_place  # noqa: E402
+from pr2_perception.evaluation.outcomes import in_dropbox  # noqa: E402
+from pr2_perception.manipulation.grasp import grasp_yaw_from_cluster  # noqa: E402
+from pr2_perception.evaluation.scenes import true_surface_centroids  # noqa: E402
+from pr2_perception.sim.pick_place_executor import PickPlaceExecutor  # noqa: E402
 from pr2_perception.sim.world import Simulator  # noqa: E402
 
 
 def load_recognizer(model_path, min_confidence):
     if not model_path or not os.path.isfile(model_path):
         return None
-    from pr2_perception.classifier import ObjectClassifier
-    from pr2_perception.config import PipelineConfig
-    from pr2_perception.pipeline import PerceptionPipeline
-    from pr2_perception.recognition import ObjectRecognizer
+    from pr2_perception.perception.model_file import load_model
+    from pr2_perception.perception.config import PipelineConfig
+    from pr2_perception.perception.pipeline import PerceptionPipeline
+    from pr2_perception.perception.recognition import ObjectRecognizer
     config = PipelineConfig.from_yaml(os.path.join(ROOT, "config", "perception.yaml"))
-    return ObjectRecognizer(PerceptionPipeline(config), ObjectClassifier.load(model_path), min_confidence)
+    return ObjectRecognizer(PerceptionPipeline(config), load_model(model_path), min_confidence)
 
 
 def perceived_requests(sim, scene, pick_list, dropboxes, recognizer, cluster_yaw=False):
@@ -74,8 +73,7 @@ def jittered(requests, jitter_m, seed):
 
 
 def run(scene, seed, recognizer, dropboxes, jitter_m=0.0, cluster_yaw=False):
-    with open(os.path.join(ROOT, "config", f"pick_list_{scene}.yaml")) as f:
-        pick_list = parse_pick_list(yaml.safe_load(f), dropboxes)
+    pick_list = read_pick_list(os.path.join(ROOT, "config", f"pick_list_{scene}.yaml"), dropboxes)
     box_of = {item.name: f"dropbox_{next(b.name for b in dropboxes if b.group == item.group)}" for item in pick_list}
     started = time.perf_counter()
     with Simulator(seed=seed) as sim:
@@ -114,8 +112,7 @@ def main(argv=None):
     parser.add_argument("-v", "--verbose", action="store_true")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.ERROR, format="%(name)s: %(message)s")
-    with open(os.path.join(ROOT, "config", "dropbox.yaml")) as f:
-        dropboxes = parse_dropboxes(yaml.safe_load(f))
+    dropboxes = read_dropboxes(os.path.join(ROOT, "config", "dropbox.yaml"))
     recognizer = None if args.truth else load_recognizer(args.model, args.min_confidence)
     if recognizer is None:
         print("WARNING: " + ("--truth" if args.truth else f"no trained model at {args.model} (make demo creates "

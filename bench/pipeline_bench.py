@@ -15,11 +15,11 @@ import sys
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "src"))
 
-from pr2_perception.backends import available_backends  # noqa: E402
-from pr2_perception.config import PipelineConfig  # noqa: E402
-from pr2_perception.evaluation import score_clusters  # noqa: E402
-from pr2_perception.pipeline import PerceptionPipeline  # noqa: E402
-from pr2_perception.synthetic import render_tabletop  # noqa: E402
+from pr2_perception.perception.backends import available_backends  # noqa: E402
+from pr2_perception.perception.config import PipelineConfig  # noqa: E402
+from pr2_perception.evaluation.clusters import score_clusters  # noqa: E402
+from pr2_perception.perception.pipeline import PerceptionPipeline  # noqa: E402
+from pr2_perception.sim.synthetic import render_tabletop  # noqa: E402
 
 
 def bench(config, backend, frame, runs):

@@ -26,7 +26,7 @@ def main(argv=None):
     parser.add_argument("--height", type=int, default=480)
     args = parser.parse_args(argv)
     try:
-        from pr2_perception.cloud import array_to_cloud_msg
+        from pr2_perception.perception.cloud import array_to_cloud_msg
         array_to_cloud_msg(np.zeros((1, 4), np.float32))
     except ImportError:
         array_to_cloud_msg = None  # no sensor_msgs here: the message column is skipped

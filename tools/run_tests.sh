@@ -8,4 +8,6 @@ source tools/env.sh
 export ROS_PORT=${ROS_PORT:-$((20000 + RANDOM % 20000))}
 export ROS_MASTER_URI="http://127.0.0.1:$ROS_PORT"
 mkdir -p "$ROS_HOME"
+# the linter first (ruff.toml): a lint error fails the run before any test
+ruff check --quiet . || { echo "[test] ruff check failed (run: source tools/env.sh && ruff check --fix .)"; exit 1; }
 exec python3 -m pytest -p no:cacheprovider -q "${@:-test}"

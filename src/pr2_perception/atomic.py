@@ -32,3 +32,11 @@ def atomic_write_bytes(path, data, mode=0o644):
 
 def atomic_write_text(path, text, mode=0o644):
     return atomic_write(path, lambda f: f.write(text.encode("utf-8")), mode)
+
+
+def atomic_write_png(path, image):
+    """A PIL image or an (H,W,3) uint8 array to PNG, atomically."""
+    from PIL import Image  # imported here: only pictures need PIL
+    if not isinstance(image, Image.Image):
+        image = Image.fromarray(image)
+    return atomic_write(path, lambda f: image.save(f, format="PNG"))

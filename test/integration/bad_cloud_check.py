@@ -9,9 +9,9 @@ import rospy
 import rostest
 from sensor_msgs.msg import PointCloud2, PointField
 
-from pr2_perception.cloud import array_to_cloud_msg
+from pr2_perception.perception.cloud import array_to_cloud_msg
 from pr2_perception.msg import DetectedObjectsArray
-from pr2_perception.synthetic import render_tabletop
+from pr2_perception.sim.synthetic import render_tabletop
 
 
 def bad_clouds():
@@ -46,7 +46,7 @@ class Robustness(unittest.TestCase):
         while pub.get_num_connections() == 0 and rospy.Time.now() < deadline:
             rospy.sleep(0.1)
         bad, good = bad_clouds()
-        for name, msg in bad.items():
+        for msg in bad.values():
             pub.publish(msg)
             rospy.sleep(1.0)  # one at a time: the node keeps only the newest cloud
         # none of the bad clouds may produce a detection with objects

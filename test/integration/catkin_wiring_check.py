@@ -13,7 +13,7 @@ class CatkinWiring(unittest.TestCase):
     def test_messages_import_and_round_trip(self):
         from pr2_perception.msg import DetectedObject, DetectedObjectsArray
         from pr2_perception.srv import PickPlace, PickPlaceRequest, PickPlaceResponse
-        from pr2_perception.cloud import array_to_cloud_msg, make_points
+        from pr2_perception.perception.cloud import array_to_cloud_msg, make_points
         obj = DetectedObject(label="soap", cloud=array_to_cloud_msg(make_points([[0.5, 0.0, 0.7]])))
         buf = io.BytesIO()
         DetectedObjectsArray(objects=[obj]).serialize(buf)
@@ -26,8 +26,8 @@ class CatkinWiring(unittest.TestCase):
         self.assertIs(PickPlace._request_class, PickPlaceRequest)
 
     def test_cloud_from_node_goes_through_pipeline(self):
-        from pr2_perception.cloud import cloud_msg_to_array
-        from pr2_perception.pipeline import PerceptionPipeline
+        from pr2_perception.perception.cloud import cloud_msg_to_array
+        from pr2_perception.perception.pipeline import PerceptionPipeline
         msg = rospy.wait_for_message("/pr2/world/points", PointCloud2, timeout=60)
         self.assertEqual(msg.header.frame_id, "world")
         self.assertEqual([f.name for f in msg.fields], ["x", "y", "z", "rgb"])

@@ -10,8 +10,9 @@ import unittest
 import rospy
 import rostest
 
-from pr2_perception.pick_place import output_filename, parse_dropboxes, parse_pick_list
-from pr2_perception.scene_eval import judge_output, true_surface_centroids
+from pr2_perception.manipulation.pick_list import parse_dropboxes, parse_pick_list
+from pr2_perception.manipulation.pick_place import output_filename
+from pr2_perception.evaluation.scenes import judge_output, true_surface_centroids
 from pr2_perception.sim.camera import CameraConfig
 from pr2_perception.sim.world import Simulator
 

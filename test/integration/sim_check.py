@@ -26,7 +26,7 @@ class SimScene1(unittest.TestCase):
         return yaw_of(t.transform.rotation)
 
     def test_1_cloud(self):
-        from pr2_perception.cloud import cloud_msg_to_array
+        from pr2_perception.perception.cloud import cloud_msg_to_array
         msg = rospy.wait_for_message("/pr2/world/points", PointCloud2, timeout=120)
         self.assertEqual(msg.header.frame_id, "world")
         self.assertEqual([f.name for f in msg.fields], ["x", "y", "z", "rgb"])

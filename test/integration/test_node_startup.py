@@ -18,10 +18,14 @@ def _run(env, *args, timeout=90):
 @pytest.mark.parametrize("params, expected", [
     (["_world:=no_such_world"], "no world 'no_such_world'"),
     (["_models_dir:=/no/such/folder"], "is not a folder"),
-    (["_rate:=0"], "~rate must be > 0"),
+    (["_rate:=0"], "~rate = 0.0: must be > 0"),
+    (["_width:=640.5"], "~width = 640.5: expected a whole number"),
+    (["_noise:=maybe"], "~noise = 'maybe': expected true or false"),
 ])
 def test_pr2_sim_bad_params_are_fatal_and_clear(master, params, expected):
-    proc = _run(master, "pr2_sim", *params)
+    # a node name of its own: private params stay on the (module-wide) master after the node exits
+    name = "pr2_sim_" + "".join(c if c.isalnum() else "_" for c in params[0])
+    proc = _run(master, "pr2_sim", *params, f"__name:={name}")
     assert proc.returncode == 1, proc.stdout
     assert "cannot start" in proc.stdout and expected in proc.stdout, proc.stdout
     assert "Traceback" not in proc.stdout, proc.stdout

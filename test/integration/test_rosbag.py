@@ -4,14 +4,14 @@ import os
 import signal
 import subprocess
 import time
-from pathlib import Path
 
 import yaml
 
 from ros_helpers import ROOT, needs_workspace
 
-from pr2_perception.pick_place import output_filename, parse_dropboxes, parse_pick_list
-from pr2_perception.scene_eval import judge_output, true_surface_centroids
+from pr2_perception.manipulation.pick_list import read_dropboxes, read_pick_list
+from pr2_perception.manipulation.pick_place import output_filename
+from pr2_perception.evaluation.scenes import judge_output, true_surface_centroids
 from pr2_perception.sim.camera import CameraConfig
 from pr2_perception.sim.world import Simulator
 
@@ -69,10 +69,8 @@ def test_bag_round_trip(master, trained_model, tmp_path):
         node_log = _stop(node)
     assert path.exists(), node_log[-4000:]
 
-    with open(ROOT / "config" / "dropbox.yaml") as f:
-        dropboxes = parse_dropboxes(yaml.safe_load(f))
-    with open(ROOT / "config" / f"pick_list_{SCENE}.yaml") as f:
-        pick_list = parse_pick_list(yaml.safe_load(f), dropboxes)
+    dropboxes = read_dropboxes(ROOT / "config" / "dropbox.yaml")
+    pick_list = read_pick_list(ROOT / "config" / f"pick_list_{SCENE}.yaml", dropboxes)
     with Simulator(camera=CameraConfig(noise=False)) as sim:
         sim.load_scene(SCENE)
         truth = true_surface_centroids(sim, sim.object_names())

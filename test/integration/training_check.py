@@ -16,7 +16,7 @@ SCRIPT = os.path.join(HERE, "..", "..", "scripts", "feature_capture.py")
 
 class TrainingServices(unittest.TestCase):
     def test_1_feature_capture_script(self):
-        from pr2_perception.training import TrainingSet
+        from pr2_perception.training.training_set import TrainingSet
         with tempfile.TemporaryDirectory() as tmp:
             out = os.path.join(tmp, "training_set.npz")
             proc = subprocess.run([sys.executable, SCRIPT, "--models", "soap", "glue", "--captures", "2",
@@ -34,8 +34,8 @@ class TrainingServices(unittest.TestCase):
         self.assertTrue(all(len(c) >= 30 for c in data.clusters))
 
     def test_2_unknown_model_is_refused(self):
-        from pr2_perception.training_capture import CaptureError, CaptureSettings, RosServiceSource, \
-            capture_training_set
+        from pr2_perception.ros.training_client import RosServiceSource
+        from pr2_perception.training.capture import CaptureError, CaptureSettings, capture_training_set
         source = RosServiceSource(timeout_s=40)
         with self.assertRaises(CaptureError) as caught:
             capture_training_set(CaptureSettings(models=("no_such_model",), captures=1), source=source,

@@ -14,10 +14,12 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from pr2_perception.backends import BackendUnavailable, get_backend  # noqa: E402
-from pr2_perception.config import PipelineConfig  # noqa: E402
-from pr2_perception.pipeline import PerceptionPipeline  # noqa: E402
-from pr2_perception.synthetic import Box, Cylinder, render_tabletop  # noqa: E402
+from pr2_perception.perception.backends import BackendUnavailable, get_backend  # noqa: E402
+from pr2_perception.perception.classifier import ObjectClassifier  # noqa: E402
+from pr2_perception.perception.features import FeatureConfig, FeatureExtractor  # noqa: E402
+from pr2_perception.perception.config import PipelineConfig  # noqa: E402
+from pr2_perception.perception.pipeline import PerceptionPipeline  # noqa: E402
+from pr2_perception.sim.synthetic import Box, Cylinder, render_tabletop  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = REPO / "config" / "perception.yaml"
@@ -171,3 +173,41 @@ def score_clusters(result, frame):
 @pytest.fixture(scope="session")
 def scorer():
     return score_clusters
+
+
+# --- classifier data shared by test_classifier and test_model_file ---
+
+FRAMES = ("default-s0", "default-s1", "default-s2")
+SUBSETS_PER_CLUSTER = 4
+SMALL_CONFIG = FeatureConfig(color_bins=2, normal_bins=2)  # 12 features
+
+
+@pytest.fixture(scope="module")
+def tabletop_set(traced_run, default_config_path, frame_by_name):
+    """(features (n, 198), labels): every pipeline cluster of FRAMES, labelled by its majority ground-truth object."""
+    backend = get_backend("auto")
+    rng = np.random.default_rng(0)
+    clusters, labels = [], []
+    for name in FRAMES:
+        frame = frame_by_name(name)
+        result = traced_run(default_config_path, backend, name).result
+        for cluster, source in zip(result.clusters, result.cluster_sources):
+            truth = np.bincount(frame.labels[source].clip(0)).argmax()
+            assert truth >= 1, "a cluster of table/noise points"
+            subsets = [cluster] + [cluster[rng.random(len(cluster)) < 0.85] for _ in range(SUBSETS_PER_CLUSTER)]
+            clusters += subsets
+            labels += [frame.objects[truth - 1].name] * len(subsets)
+    extractor = FeatureExtractor(include_shape=True, backend=backend)
+    return extractor.fit_transform(clusters), np.array(labels), extractor.config
+
+
+@pytest.fixture(scope="module")
+def trained(tabletop_set):
+    X, y, config = tabletop_set
+    return ObjectClassifier(config).fit(X, y)
+
+
+def blobs(seed=0, n=12):
+    rng = np.random.default_rng(seed)
+    X = np.vstack([rng.normal(centre, 0.4, size=(n, SMALL_CONFIG.n_features)) for centre in (0.0, 1.0, 2.0)])
+    return X, np.repeat(["soap", "glue", "book"], n)

@@ -1,12 +1,12 @@
-"""pr2_perception.backends: every backend against independent numpy computations on synthetic inputs.
+"""pr2_perception.perception.backends: every backend against independent numpy computations on synthetic inputs.
 
 The `backend` fixture (conftest) runs each test once per backend and skips a backend whose library is missing.
 """
 import numpy as np
 import pytest
 
-from pr2_perception.backends import Backend, BackendUnavailable, available_backends, get_backend
-from pr2_perception.backends.base import numpy_passthrough_mask
+from pr2_perception.perception.backends import Backend, BackendUnavailable, available_backends, get_backend
+from pr2_perception.perception.backends.base import numpy_passthrough_mask
 
 
 
@@ -36,7 +36,7 @@ def test_unavailable_backend_raises_backend_unavailable(monkeypatch):
         return real_import(name, *args, **kwargs)
 
     import sys
-    monkeypatch.delitem(sys.modules, "pr2_perception.backends.pcl_backend", raising=False)
+    monkeypatch.delitem(sys.modules, "pr2_perception.perception.backends.pcl_backend", raising=False)
     monkeypatch.delitem(sys.modules, "pcl", raising=False)
     monkeypatch.setattr(builtins, "__import__", no_pcl)
     with pytest.raises(BackendUnavailable, match="pcl"):

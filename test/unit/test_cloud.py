@@ -1,4 +1,4 @@
-"""pr2_perception.cloud: PointCloud2 <-> numpy, packed colours, RGB -> HSV."""
+"""pr2_perception.perception.cloud: PointCloud2 <-> numpy, packed colours, RGB -> HSV."""
 import colorsys
 
 import numpy as np
@@ -7,7 +7,7 @@ import pytest
 sensor_msgs_msg = pytest.importorskip("sensor_msgs.msg", reason="sensor_msgs (ROS) is not installed")
 PointCloud2, PointField = sensor_msgs_msg.PointCloud2, sensor_msgs_msg.PointField
 
-from pr2_perception.cloud import (  # noqa: E402
+from pr2_perception.perception.cloud import (  # noqa: E402
     CloudFormatError, array_to_cloud_msg, cloud_msg_to_array, make_points, pack_rgb, rgb_to_hsv, unpack_rgb,
 )
 

@@ -3,7 +3,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from pr2_perception.collision_map import CollisionMap, thin
+from pr2_perception.manipulation.collision_map import CollisionMap, thin
 
 
 def blob(centre, n=500, seed=0):

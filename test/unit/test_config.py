@@ -1,4 +1,4 @@
-"""pr2_perception.config: typed PipelineConfig from YAML / dict, with validation naming the offending key."""
+"""pr2_perception.perception.config: typed PipelineConfig from YAML / dict, with validation naming the offending key."""
 import copy
 import dataclasses
 from pathlib import Path
@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from pr2_perception.config import (
+from pr2_perception.perception.config import (
     BACKENDS, FILTER_STAGES, ClusteringConfig, ConfigError, OutlierRemovalConfig, PassthroughLimit, PipelineConfig,
     PlaneConfig, VoxelGridConfig,
 )
@@ -79,9 +79,11 @@ def test_partial_dict_keeps_defaults():
 
 
 def test_types_are_coerced():
-    cfg = PipelineConfig.from_dict({"voxel_grid": {"leaf_size_m": 1}, "outlier_removal": {"mean_k": 10.0},
+    cfg = PipelineConfig.from_dict({"voxel_grid": {"leaf_size_m": 1}, "outlier_removal": {"mean_k": 10},
                                     "passthrough": [{"axis": "z", "min_m": 0, "max_m": 1}]})
     assert type(cfg.voxel_grid.leaf_size_m) is float and type(cfg.outlier_removal.mean_k) is int
+    with pytest.raises(ConfigError, match=r"outlier_removal\.mean_k = 10\.0: expected a whole number"):
+        PipelineConfig.from_dict({"outlier_removal": {"mean_k": 10.0}})  # strict: a float is not a count
     assert cfg.passthrough == (PassthroughLimit("z", 0.0, 1.0),)
     assert type(cfg.passthrough[0].min_m) is float
 
@@ -117,7 +119,7 @@ BAD = {
                            "max_cluster_size"),
     "passthrough-min-eq-max": (("passthrough", 1, "min_m"), 0.5, "passthrough[1].min_m", "max_m"),
     "passthrough-min-gt-max": (("passthrough", 1, "min_m"), 0.7, "passthrough[1].min_m", "max_m"),
-    "bad-axis": (("passthrough", 0, "axis"), "w", "passthrough[0].axis", "x, y or z"),
+    "bad-axis": (("passthrough", 0, "axis"), "w", "passthrough[0].axis", "one of x, y, z"),
     "unknown-backend": (("backend",), "cuda", "backend", "auto"),
     "non-integer-mean_k": (("outlier_removal", "mean_k"), 10.5, "outlier_removal.mean_k", "whole number"),
     "infinite-mean_k": (("outlier_removal", "mean_k"), float("inf"), "outlier_removal.mean_k", ""),
@@ -162,12 +164,18 @@ def test_non_mapping_dict_input_raises_config_error(data):
         PipelineConfig.from_dict(data)
 
 
-def test_validate_on_constructed_config():
-    """validate() also guards configs built in code, not only parsed ones."""
-    with pytest.raises(ConfigError, match=r"voxel_grid\.leaf_size_m"):
-        PipelineConfig(voxel_grid=VoxelGridConfig(leaf_size_m=-1)).validate()
-    with pytest.raises(ConfigError, match=r"passthrough\[0\]\.axis"):
-        PipelineConfig(passthrough=(PassthroughLimit("q", 0, 1),)).validate()
+def test_configs_built_in_code_are_checked_too():
+    """A config is checked when it is made, in code as from a file: an invalid one cannot exist."""
+    with pytest.raises(ConfigError, match=r"leaf_size_m = -1\.0: must be > 0"):
+        VoxelGridConfig(leaf_size_m=-1)
+    with pytest.raises(ConfigError, match=r"axis = 'q': must be one of x, y, z"):
+        PassthroughLimit("q", 0, 1)
+    with pytest.raises(ConfigError, match="min_m = 1.0: must be < max_m"):
+        PassthroughLimit("z", 1, 0)
+    with pytest.raises(ConfigError, match="filter_order"):
+        PipelineConfig(filter_order=("passthrough", "passthrough"))
+    with pytest.raises(ConfigError, match=r"passthrough\[0\]: expected a mapping, got 'z'"):
+        PipelineConfig(passthrough=("z",))
 
 
 def test_constants():

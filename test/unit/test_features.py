@@ -1,5 +1,5 @@
-"""pr2_perception.features: histograms against hand-computed bins, backend normals against geometry and each other,
-order/rotation invariance, FeatureConfig round trips, and FeatureExtractor's scikit-learn contract.
+"""pr2_perception.perception.features: histograms against hand-computed bins, backend normals against geometry and
+each other, order/rotation invariance, FeatureConfig round trips, and FeatureExtractor's scikit-learn contract.
 
 Backend tests run once per backend (conftest's `backend` fixture) and skip python-pcl where it is missing.
 """
@@ -15,16 +15,17 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 from sklearn.utils import estimator_checks
 
-from pr2_perception.cloud import make_points
-from pr2_perception.config import ConfigError
-from pr2_perception.features import (
-    PR2_HEAD_CAMERA_XYZ, SHAPE_FEATURES, FeatureConfig, FeatureExtractor, compute_color_histograms,
+from pr2_perception.perception.cloud import make_points
+from pr2_perception.head_camera import HEAD_CAMERA_XYZ
+from pr2_perception.perception.config import ConfigError
+from pr2_perception.perception.features import (
+    SHAPE_FEATURES, FeatureConfig, FeatureExtractor, compute_color_histograms,
     compute_normal_histograms, compute_shape_features, extract_features, feature_names, get_normals,
 )
-from pr2_perception.pipeline import PerceptionPipeline
-from pr2_perception.synthetic import Box, render_tabletop
+from pr2_perception.perception.pipeline import PerceptionPipeline
+from pr2_perception.sim.synthetic import Box, render_tabletop
 
-VIEWPOINT = np.array(PR2_HEAD_CAMERA_XYZ)
+VIEWPOINT = np.array(HEAD_CAMERA_XYZ)
 
 
 def _hist(n_bins, counts):
@@ -100,7 +101,7 @@ def test_values_on_a_bin_edge_land_in_the_upper_bin():
 
 
 def test_colour_histograms_equal_np_histogram_on_random_colours():
-    from pr2_perception.cloud import rgb_to_hsv
+    from pr2_perception.perception.cloud import rgb_to_hsv
     rng = np.random.default_rng(3)
     rgb = rng.integers(0, 256, size=(5000, 3), dtype=np.uint8)
     # rounded first: S*255 of (170, 90, 114) is exactly 120 = 15 * 8 but computes as 119.99999999999999, which raw
@@ -142,7 +143,7 @@ def test_no_valid_normals_gives_zeros():
 # --- normals ---
 
 def test_plane_normals_face_up_towards_the_camera(backend):
-    normals = backend.estimate_normals(_plane(), 0.03, 0, PR2_HEAD_CAMERA_XYZ)
+    normals = backend.estimate_normals(_plane(), 0.03, 0, HEAD_CAMERA_XYZ)
     assert normals.dtype == np.float32 and normals.shape == (900, 3)
     np.testing.assert_allclose(normals, np.tile([0, 0, 1], (900, 1)), atol=1e-5)
     below = backend.estimate_normals(_plane(), 0.03, 0, (0.6, 0.0, 0.0))  # a viewpoint under the table
@@ -151,7 +152,7 @@ def test_plane_normals_face_up_towards_the_camera(backend):
 
 def test_sphere_normals_point_outwards_on_the_camera_side(backend):
     pts, outward = _sphere()
-    normals = backend.estimate_normals(pts, 0.03, 0, PR2_HEAD_CAMERA_XYZ).astype(np.float64)
+    normals = backend.estimate_normals(pts, 0.03, 0, HEAD_CAMERA_XYZ).astype(np.float64)
     np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1, atol=1e-5)
     to_camera = VIEWPOINT - pts
     assert (np.einsum("ij,ij->i", normals, to_camera) >= 0).all()
@@ -163,20 +164,20 @@ def test_sphere_normals_point_outwards_on_the_camera_side(backend):
 
 def test_few_neighbours_give_nan_and_knn_mode(backend):
     pts = np.vstack([_plane(), [[3, 3, 3], [3.001, 3, 3], [5, 5, 5]]]).astype(np.float32)
-    normals = backend.estimate_normals(pts, 0.03, 0, PR2_HEAD_CAMERA_XYZ)
+    normals = backend.estimate_normals(pts, 0.03, 0, HEAD_CAMERA_XYZ)
     assert np.isnan(normals[-3:]).all() and np.isfinite(normals[:-3]).all()
-    knn = backend.estimate_normals(_plane(), 0, 20, PR2_HEAD_CAMERA_XYZ)
+    knn = backend.estimate_normals(_plane(), 0, 20, HEAD_CAMERA_XYZ)
     np.testing.assert_allclose(knn, np.tile([0, 0, 1], (900, 1)), atol=1e-5)
-    assert backend.estimate_normals(np.empty((0, 4), np.float32), 0.03, 0, PR2_HEAD_CAMERA_XYZ).shape == (0, 3)
+    assert backend.estimate_normals(np.empty((0, 4), np.float32), 0.03, 0, HEAD_CAMERA_XYZ).shape == (0, 3)
     for radius, k in ((0.03, 20), (0, 0), (None, None)):
         with pytest.raises(ValueError, match="exactly one"):
-            backend.estimate_normals(_plane(), radius, k, PR2_HEAD_CAMERA_XYZ)
+            backend.estimate_normals(_plane(), radius, k, HEAD_CAMERA_XYZ)
 
 
 def test_get_normals_uses_the_named_backend(backend):
     pts, _ = _sphere(500)
     np.testing.assert_array_equal(get_normals(pts, backend=backend.name),
-                                  backend.estimate_normals(pts, 0.03, 0, PR2_HEAD_CAMERA_XYZ))
+                                  backend.estimate_normals(pts, 0.03, 0, HEAD_CAMERA_XYZ))
 
 
 def test_backends_agree(load_backend, big_cluster):
@@ -184,8 +185,8 @@ def test_backends_agree(load_backend, big_cluster):
     clouds = {"sphere": _sphere()[0], "plane": _plane(), "box cluster": big_cluster}
     for name, cloud in clouds.items():
         for radius, k in ((0.03, 0), (0, 30)):
-            a = pcl_backend.estimate_normals(cloud, radius, k, PR2_HEAD_CAMERA_XYZ)
-            b = o3d_backend.estimate_normals(cloud, radius, k, PR2_HEAD_CAMERA_XYZ)
+            a = pcl_backend.estimate_normals(cloud, radius, k, HEAD_CAMERA_XYZ)
+            b = o3d_backend.estimate_normals(cloud, radius, k, HEAD_CAMERA_XYZ)
             np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
             assert np.nanmax(np.abs(a - b)) < 1e-5, f"{name} radius {radius} k {k}"
     config = FeatureConfig(include_shape=True)
@@ -236,7 +237,7 @@ def test_extract_features_layout(backend, pipeline_clusters):
     features = extract_features(cluster, config, backend)
     assert features.dtype == np.float64 and features.shape == (config.n_features,) == (198,)
     np.testing.assert_array_equal(features[:96], compute_color_histograms(cluster))
-    normals = backend.estimate_normals(cluster, 0.03, 0, PR2_HEAD_CAMERA_XYZ)
+    normals = backend.estimate_normals(cluster, 0.03, 0, HEAD_CAMERA_XYZ)
     np.testing.assert_array_equal(features[96:192], compute_normal_histograms(normals))
     np.testing.assert_array_equal(features[192:], compute_shape_features(cluster))
     np.testing.assert_allclose([features[:96].sum(), features[96:192].sum()], [1, 1])
@@ -267,9 +268,9 @@ def test_features_do_not_depend_on_point_order(backend, pipeline_clusters):
         np.testing.assert_allclose(b[:96], a[:96], rtol=0, atol=1e-12)      # colour: exact
         np.testing.assert_allclose(b[96:192], a[96:192], rtol=0, atol=1e-9)  # normals: KD-tree order, same bins
         np.testing.assert_allclose(b[192:], a[192:], rtol=0, atol=1e-9)      # shape
-        na = backend.estimate_normals(cluster, 0.03, 0, PR2_HEAD_CAMERA_XYZ)
+        na = backend.estimate_normals(cluster, 0.03, 0, HEAD_CAMERA_XYZ)
         order = rng.permutation(len(cluster))
-        nb = backend.estimate_normals(cluster[order], 0.03, 0, PR2_HEAD_CAMERA_XYZ)
+        nb = backend.estimate_normals(cluster[order], 0.03, 0, HEAD_CAMERA_XYZ)
         np.testing.assert_allclose(nb, na[order], atol=1e-5)
 
 
@@ -296,9 +297,9 @@ def test_feature_config_round_trip_and_errors():
     assert FeatureConfig.from_dict(data) == config and FeatureConfig.from_dict(data, complete=True) == config
     assert config.viewpoint == (0.0, 0.0, 2.0) and config.n_features == 48 + 96 + 6
     assert FeatureConfig.from_dict({}) == FeatureConfig()
-    with pytest.raises(ConfigError, match="'normal_bins' is missing"):
+    with pytest.raises(ConfigError, match="normal_bins is required"):
         FeatureConfig.from_dict({k: v for k, v in data.items() if k != "normal_bins"}, complete=True)
-    with pytest.raises(ConfigError, match="unknown feature config key 'colour_bins'"):
+    with pytest.raises(ConfigError, match="unknown key colour_bins"):
         FeatureConfig.from_dict(dict(data, colour_bins=8))
     bad = {"color_bins": 0, "normal_bins": 2.5, "using_hsv": "yes", "viewpoint": (1, 2), "normal_radius_m": -1,
            "normal_max_nn": True}

@@ -13,9 +13,9 @@ import pytest
 
 p = pytest.importorskip("pybullet")
 
-from pr2_perception.scene_eval import true_surface_centroids  # noqa: E402
-from pr2_perception.sim import grasp as G  # noqa: E402
-from pr2_perception.sim.manipulation import (  # noqa: E402
+from pr2_perception.evaluation.scenes import true_surface_centroids  # noqa: E402
+from pr2_perception.manipulation import grasp as G  # noqa: E402
+from pr2_perception.sim.pick_place_executor import (  # noqa: E402
     PickPlaceExecutor, PickPlaceOutcome, drop_slots, in_dropbox, knocked_objects, run_scene,
 )
 from pr2_perception.sim.models import reset_model_pose  # noqa: E402

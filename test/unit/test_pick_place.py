@@ -1,4 +1,4 @@
-"""pick_place: pick list + dropboxes + hand-written detections -> requests, output YAML, stabiliser."""
+"""manipulation.pick_place: pick list + dropboxes + hand-written detections -> requests and the output YAML."""
 import logging
 import os
 from pathlib import Path
@@ -7,95 +7,10 @@ import numpy as np
 import pytest
 import yaml
 
-from pr2_perception import pick_place as pp
-from pr2_perception.pick_place import (
-    ARM_FOR_GROUP, Detection, Dropbox, PickItem, PickListError, PickPlaceRequestData, ResultStabilizer, centroid,
-    make_yaml_dict, output_filename, parse_dropboxes, parse_pick_list, plan_pick_place, send_to_yaml)
-
-REPO = Path(__file__).resolve().parents[2]
-CONFIG = REPO / "config"
-
-DROPBOXES = [Dropbox("left", "red", (0.0, 0.71, 0.605)), Dropbox("right", "green", (0.0, -0.71, 0.605))]
-PICK_LIST_2 = [PickItem("biscuits", "green"), PickItem("soap", "green"), PickItem("book", "red"),
-               PickItem("soap2", "red"), PickItem("glue", "red")]
-
-
-def blob(x, y, z, n=50, spread=0.02, seed=0, rgb=True):
-    """A cluster of n points around (x, y, z) whose mean is exactly (x, y, z) (symmetric offsets)."""
-    rng = np.random.default_rng(seed)
-    half = rng.uniform(-spread, spread, size=(n // 2, 3))
-    xyz = np.vstack([half, -half]) + np.array([x, y, z])
-    return np.column_stack([xyz, np.full(len(xyz), 1.0e-38)]).astype(np.float32) if rgb else xyz
-
-
-def det(label, x, y, z=0.7, confidence=0.9, **kw):
-    return Detection(label, blob(x, y, z, **kw), confidence)
-
-
-def load_config(name):
-    with open(CONFIG / name) as f:
-        return yaml.safe_load(f)
-
-
-# --- parsing ---
-
-def test_parses_the_project_config_files():
-    boxes = parse_dropboxes(load_config("dropbox.yaml")["dropbox"])
-    assert boxes == DROPBOXES
-    assert all(type(v) is float for box in boxes for v in box.position)
-    assert parse_pick_list(load_config("pick_list_2.yaml")["object_list"], boxes) == PICK_LIST_2
-    # the whole loaded file ({object_list: [...]}) is accepted too
-    assert [i.name for i in parse_pick_list(load_config("pick_list_1.yaml"))] == ["biscuits", "soap", "soap2"]
-    assert len(parse_pick_list(load_config("pick_list_3.yaml"), boxes)) == 8
-    # and the default arm mapping agrees with the dropbox names of the project (the box named left serves red)
-    assert {box.group: box.name for box in boxes} == ARM_FOR_GROUP
-
-
-@pytest.mark.parametrize("param, expected", [
-    (None, "/object_list: expected a non-empty list"),
-    ([], "/object_list: expected a non-empty list"),
-    ([{"name": "soap", "group": "green"}, "book"], r"/object_list\[1\]: expected a mapping"),
-    ([{"name": "soap"}], r"/object_list\[0\] .*'group' must be a non-empty string"),
-    ([{"group": "red"}], r"/object_list\[0\] .*'name' must be a non-empty string"),
-    ([{"name": "", "group": "red"}], r"/object_list\[0\] .*'name'"),
-    ([{"name": "soap", "group": 3}], r"/object_list\[0\] .*'group'"),
-    ([{"name": "soap", "group": "green"}, {"name": "soap", "group": "red"}],
-     r"/object_list\[1\] \('soap'\): object already listed as /object_list\[0\]"),
-    ([{"name": "soap", "group": "green"}, {"name": "book", "group": "blue"}],
-     r"/object_list\[1\] \('book'\): group 'blue' has no dropbox"),
-])
-def test_bad_pick_lists_name_the_entry(param, expected):
-    with pytest.raises(PickListError, match=expected):
-        parse_pick_list(param, DROPBOXES)
-
-
-def test_pick_list_without_dropboxes_does_not_check_groups():
-    assert parse_pick_list([{"name": "soap", "group": "blue"}]) == [PickItem("soap", "blue")]
-
-
-@pytest.mark.parametrize("param, expected", [
-    ({"boxes": []}, "/dropbox: expected a non-empty list"),
-    ([{"name": "left", "group": "red"}], r"/dropbox\[0\] \('left'\): 'position' must be 3 finite numbers"),
-    ([{"name": "left", "group": "red", "position": [0, 1]}], r"/dropbox\[0\] \('left'\): 'position'"),
-    ([{"name": "left", "group": "red", "position": [0, "a", 1]}], r"/dropbox\[0\] \('left'\): 'position'"),
-    ([{"name": "left", "group": "red", "position": [0, True, 1]}], r"/dropbox\[0\] \('left'\): 'position'"),
-    ([{"name": "left", "group": "red", "position": [0, float("nan"), 1]}], r"/dropbox\[0\] \('left'\)"),
-    ([{"name": "left", "group": "red", "position": "0 0 0"}], r"/dropbox\[0\] \('left'\)"),
-    ([{"name": "left", "group": "red", "position": [0, 0.71, 0.6]},
-      {"name": "right", "group": "red", "position": [0, -0.71, 0.6]}],
-     r"/dropbox\[1\] \('right'\): group 'red' already used by /dropbox\[0\] \('left'\)"),
-    ([{"name": "left", "group": "red", "position": [0, 0.71, 0.6]},
-      {"name": "left", "group": "green", "position": [0, -0.71, 0.6]}],
-     r"/dropbox\[1\] \('left'\): name 'left' already used"),
-])
-def test_bad_dropboxes_name_the_entry(param, expected):
-    with pytest.raises(PickListError, match=expected):
-        parse_dropboxes(param)
-
-
-def test_pick_list_error_is_a_value_error():
-    assert issubclass(PickListError, ValueError)
-
+from pr2_perception.manipulation.pick_list import Dropbox, PickItem, PickListError
+from pick_helpers import DROPBOXES, PICK_LIST_2, det
+from pr2_perception.manipulation.pick_place import (
+    Detection, PickPlaceRequestData, centroid, make_yaml_dict, output_filename, plan_pick_place, send_to_yaml)
 
 # --- centroid ---
 
@@ -145,7 +60,7 @@ def test_arm_mapping_can_be_overridden():
 
 def test_missing_items_are_skipped_and_logged(caplog):
     detections = [d for d in scene2_detections() if d.label not in ("book", "glue")]
-    with caplog.at_level(logging.WARNING, logger="pr2_perception.pick_place"):
+    with caplog.at_level(logging.WARNING, logger="pr2_perception.manipulation.pick_place"):
         plan = plan_pick_place(2, PICK_LIST_2, DROPBOXES, detections)
     assert [r.object_name for r in plan.requests] == ["biscuits", "soap", "soap2"]
     assert plan.missing == [PickItem("book", "red"), PickItem("glue", "red")]
@@ -164,7 +79,7 @@ def test_injected_logger_is_used(caplog):
 def test_duplicate_label_uses_the_more_confident_detection(order, caplog):
     dups = [det("soap", 0.56, 0.0, confidence=0.9), det("soap", 0.46, 0.225, confidence=0.6),
             det("soap", 0.3, -0.3, confidence=0.2)]
-    with caplog.at_level(logging.WARNING, logger="pr2_perception.pick_place"):
+    with caplog.at_level(logging.WARNING, logger="pr2_perception.manipulation.pick_place"):
         plan = plan_pick_place(1, [PickItem("soap", "green")], DROPBOXES, [dups[i] for i in order])
     assert plan.requests[0].pick_position == pytest.approx((0.56, 0.0, 0.7), abs=1e-6)
     assert sorted(d.confidence for d in plan.ignored) == [0.2, 0.6]
@@ -208,9 +123,9 @@ def test_plan_refuses_inconsistent_configuration_whatever_was_detected(items, bo
         plan_pick_place(1, items, boxes, [], arm_for_group=arms)
 
 
-@pytest.mark.parametrize("scene", [0, -1, 1.0, "1", True, None])
+@pytest.mark.parametrize("scene", [0, -1, 1.0, 2.9, "1", True, None])
 def test_bad_scene_numbers_are_refused(scene):
-    with pytest.raises(ValueError, match="test_scene_num"):
+    with pytest.raises(PickListError, match=r"test_scene_num = .*(whole number|>= 1)"):
         plan_pick_place(scene, PICK_LIST_2, DROPBOXES, [])
 
 
@@ -332,72 +247,6 @@ def test_unserialisable_data_leaves_nothing_behind(tmp_path):
     with pytest.raises(yaml.YAMLError):
         send_to_yaml(path, [{"x": object()}])
     assert list(tmp_path.iterdir()) == []
-
-
-# --- stabiliser ---
-
-def frame(jitter=0.0, seed=0, swap=False):
-    """Scene-1 detections; jitter moves each cluster by up to `jitter` metres."""
-    rng = np.random.default_rng(seed)
-    spots = [("biscuits", 0.54, -0.24), ("soap", 0.56, 0.0), ("soap2", 0.46, 0.22)]
-    if swap:  # the two soaps' labels swapped: same labels, different assignment
-        spots = [spots[0], ("soap", 0.46, 0.22), ("soap2", 0.56, 0.0)]
-    return [det(label, x + rng.uniform(-jitter, jitter), y + rng.uniform(-jitter, jitter)) for label, x, y in spots]
-
-
-def test_stabiliser_fires_once_after_n_identical_frames():
-    s = ResultStabilizer(frames_required=3)
-    assert [s.update(frame()) for _ in range(6)] == [False, False, True, False, False, False]
-    assert s.is_stable and s.result.frames == 3
-    assert sorted(d.label for d in s.result.detections) == ["biscuits", "soap", "soap2"]
-
-
-def test_stabiliser_tolerates_centroid_jitter():
-    s = ResultStabilizer(frames_required=4)
-    assert [s.update(frame(jitter=0.004, seed=k)) for k in range(4)] == [False, False, False, True]
-
-
-def test_stabiliser_restarts_counting_when_a_label_changes(caplog):
-    s = ResultStabilizer(frames_required=3)
-    changed = frame()
-    changed[1] = Detection("unknown", changed[1].points, 0.3)
-    with caplog.at_level(logging.INFO, logger="pr2_perception.pick_place"):
-        results = [s.update(f) for f in (frame(), frame(), changed, frame(), frame(), frame())]
-    assert results == [False, False, False, False, False, True]
-    assert any("counting again" in r.getMessage() for r in caplog.records)
-
-
-@pytest.mark.parametrize("other", [
-    lambda: frame(swap=True),                      # same labels, swapped between clusters
-    lambda: frame()[:2],                           # a cluster lost
-    lambda: frame() + [det("soap", 0.3, 0.3)],     # a duplicate appeared
-    lambda: [det("biscuits", 0.64, -0.24)] + frame()[1:],  # a cluster jumped 10 cm
-])
-def test_stabiliser_counts_a_changed_result_as_a_new_streak(other):
-    s = ResultStabilizer(frames_required=2)
-    assert [s.update(f) for f in (frame(), other(), frame())] == [False, False, False]
-    assert s.update(frame())
-
-
-def test_stabiliser_never_locks_in_an_empty_result_and_resets():
-    s = ResultStabilizer(frames_required=2)
-    assert [s.update([]) for _ in range(3)] == [False, False, False]
-    assert [s.update(f) for f in (frame(), [], frame(), frame())] == [False, False, False, True]
-    assert not s.update(frame())
-    s.reset()  # new scene
-    assert not s.is_stable and s.result is None
-    assert [s.update(frame()), s.update(frame())] == [False, True]
-
-
-def test_stabiliser_of_one_frame_and_bad_arguments():
-    assert ResultStabilizer(frames_required=1).update(frame())
-    with pytest.raises(ValueError):
-        ResultStabilizer(frames_required=0)
-
-
-def test_unknown_label_matches_the_classifier():
-    classifier = pytest.importorskip("pr2_perception.classifier")
-    assert pp.UNKNOWN_LABEL == classifier.UNKNOWN_LABEL
 
 
 def test_nan_confidence_loses_to_any_number():

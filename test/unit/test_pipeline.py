@@ -1,4 +1,4 @@
-"""pr2_perception.pipeline: the full pipeline on synthetic frames scored against ground truth, and bad input.
+"""pr2_perception.perception.pipeline: the full pipeline on synthetic frames scored against ground truth, and bad input.
 
 Frames (conftest.FRAME_SPECS): the default RoboND scene-2 layout with noise seeds 0, 1, 2, the same layout without
 noise, and a second layout of 3 boxes + 2 cylinders (seed 7). Each (config, backend, frame) runs once per session.
@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from pr2_perception.cloud import unpack_rgb
-from pr2_perception.config import PipelineConfig
-from pr2_perception.pipeline import PerceptionPipeline, PipelineResult
-from pr2_perception.synthetic import NOISE, TABLE_TOP_Z, object_surface_centroid
+from pr2_perception.perception.cloud import unpack_rgb
+from pr2_perception.perception.config import PipelineConfig
+from pr2_perception.perception.pipeline import PerceptionPipeline, PipelineResult
+from pr2_perception.sim.synthetic import NOISE, TABLE_TOP_Z, object_surface_centroid
 
 
 NOISY_FRAMES = ["default-s0", "default-s1", "default-s2", "boxcyl-s7"]

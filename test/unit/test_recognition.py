@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from pr2_perception.classifier import ObjectClassifier
-from pr2_perception.features import FeatureConfig, extract_features
-from pr2_perception.pipeline import PerceptionPipeline
-from pr2_perception.recognition import ObjectRecognizer
-from pr2_perception.synthetic import render_tabletop
+from pr2_perception.perception.classifier import ObjectClassifier
+from pr2_perception.perception.features import FeatureConfig, extract_features
+from pr2_perception.perception.pipeline import PerceptionPipeline
+from pr2_perception.perception.recognition import ObjectRecognizer
+from pr2_perception.sim.synthetic import render_tabletop
 
 CONFIG = FeatureConfig(include_shape=True)
 

@@ -1,8 +1,9 @@
 """Judging output YAML against ground truth: correct, wrong label, missing, arm/place checks."""
 import numpy as np
 
-from pr2_perception.pick_place import Dropbox, PickItem, PickPlaceRequestData, make_yaml_dict, send_to_yaml
-from pr2_perception.scene_eval import judge_output
+from pr2_perception.manipulation.pick_list import Dropbox, PickItem
+from pr2_perception.manipulation.pick_place import PickPlaceRequestData, make_yaml_dict, send_to_yaml
+from pr2_perception.evaluation.scenes import judge_output
 
 BOXES = [Dropbox("left", "red", (0.0, 0.71, 0.605)), Dropbox("right", "green", (0.0, -0.71, 0.605))]
 TRUTH = {"soap": np.array([0.55, 0.0, 0.68]), "glue": np.array([0.62, 0.13, 0.70]),

@@ -6,7 +6,7 @@ import pytest
 
 p = pytest.importorskip("pybullet")
 
-from pr2_perception.cloud import unpack_rgb  # noqa: E402
+from pr2_perception.perception.cloud import unpack_rgb  # noqa: E402
 from pr2_perception.sim.camera import NOISE_BODY, CameraConfig, RgbdCamera  # noqa: E402
 
 EYE = (0.015, 0.022, 1.38)

@@ -5,8 +5,9 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from pr2_perception.manipulation.grasp import GRIPPER_DOWN  # noqa: E402
 from pr2_perception.sim.robot import (
-    ARM_JOINTS, GRIPPER_DOWN, REST, SIDES, Pr2Standin,
+    ARM_JOINTS, REST, SIDES, Pr2Standin,
 )
 
 CAMERA_XYZ = (0.015, 0.022, 1.38)

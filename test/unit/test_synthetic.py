@@ -1,11 +1,11 @@
-"""Tests for pr2_perception.synthetic (ray-cast tabletop frames)."""
+"""Tests for pr2_perception.sim.synthetic (ray-cast tabletop frames)."""
 import time
 
 import numpy as np
 import pytest
 
-from pr2_perception import synthetic as syn
-from pr2_perception.synthetic import (
+from pr2_perception.sim import synthetic as syn
+from pr2_perception.sim.synthetic import (
     BACKGROUND, NOISE, TABLE, TABLE_TOP_Z, Box, CameraModel, Cylinder,
     add_sensor_noise, default_objects, object_surface_centroid, pack_rgb,
     render_tabletop,

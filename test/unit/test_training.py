@@ -9,15 +9,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pr2_perception.classifier import ModelLoadError, ObjectClassifier
-from pr2_perception.config import ConfigError, PipelineConfig
-from pr2_perception.features import FeatureConfig, extract_features
-from pr2_perception.sim.world import TRAINING_POSITION, Simulator
-from pr2_perception import training_capture, training_fit
-from pr2_perception.training import (SampleExtractor, TrainingSet, TrainingSetError, read_feature_config,
-                                     read_model_names, training_pipeline_config)
-from pr2_perception.training_capture import (CaptureSettings, InProcessSource, attempt_seed,
-                                             capture_training_set)
+from pr2_perception.perception.model_file import ModelFileError, load_model
+from pr2_perception.perception.config import ConfigError, PipelineConfig
+from pr2_perception.perception.features import FeatureConfig, extract_features
+from pr2_perception.head_camera import TRAINING_POSITION
+from pr2_perception.sim.training_source import InProcessSource
+from pr2_perception.sim.world import Simulator
+from pr2_perception.cli import feature_capture, train_svm
+from pr2_perception.manipulation.pick_list import PickListError
+from pr2_perception.perception.classifier import DEFAULT_KERNEL
+from pr2_perception.sim.models import ModelError
+from pr2_perception.training.capture import CaptureSettings, attempt_seed, capture_training_set, read_model_names
+from pr2_perception.training.samples import SampleExtractor, training_pipeline_config
+from pr2_perception.training.training_set import TrainingSet, TrainingSetError
 
 REPO = Path(__file__).resolve().parents[2]
 PIPELINE = PipelineConfig.from_yaml(REPO / "config" / "perception.yaml")
@@ -150,7 +154,7 @@ def test_a_capture_that_stays_invalid_is_given_up_and_counted():
 
 
 def test_unknown_model_is_refused_before_capturing():
-    with pytest.raises(training_capture.CaptureError, match="unknown model 'no_such_thing'"):
+    with pytest.raises(ModelError, match="unknown model 'no_such_thing'"):
         capture_training_set(dataclasses.replace(SETTINGS, models=("no_such_thing",)), progress=False)
 
 
@@ -223,25 +227,25 @@ def test_model_names_from_names_and_pick_lists(tmp_path):
         "soap", "biscuits", "soap2", "glue", "book"]
     bad = tmp_path / "bad.yaml"
     bad.write_text("object_list: [{group: red}]\n")
-    with pytest.raises(ConfigError, match="has no name"):
+    with pytest.raises(PickListError, match=r"object_list\[0\]\.name is required"):
         read_model_names([str(bad)])
     features = tmp_path / "features.yaml"
     features.write_text("features: {color_bins: 64, include_shape: false}\n")
-    assert read_feature_config(features) == FeatureConfig(color_bins=64)
+    assert FeatureConfig.from_yaml(features) == FeatureConfig(color_bins=64)
     features.write_text("colour_bins: 64\n")
     with pytest.raises(ConfigError, match="colour_bins"):
-        read_feature_config(features)
+        FeatureConfig.from_yaml(features)
 
 
 # --- command line: capture -> train -> load -> predict ---
 
 def test_capture_and_train_round_trip(tmp_path, capsys):
     training_set = tmp_path / "ts.npz"
-    assert training_capture.main(["--in-process", "--models", *MODELS, "--captures", "3", "--seed", "5",
+    assert feature_capture.main(["--in-process", "--models", *MODELS, "--captures", "3", "--seed", "5",
                                   "--out", str(training_set), "--no-progress"]) == 0
     assert "6 samples of 2 models" in capsys.readouterr().out
     model = tmp_path / "out" / "model.npz"
-    assert training_fit.main(["--training-set", str(training_set), "--out", str(model), "--folds", "3"]) == 0
+    assert train_svm.main(["--training-set", str(training_set), "--out", str(model), "--folds", "3"]) == 0
     report = capsys.readouterr().out
     for row in ("Features in Training Set         | 6", "Invalid Features in Training Set | 0", "Scores",
                 "Accuracy", "Accuracy Score"):
@@ -251,38 +255,38 @@ def test_capture_and_train_round_trip(tmp_path, capsys):
     assert (model.parent / "model_confusion.png").read_bytes().startswith(b"\x89PNG")
 
     data = TrainingSet.load(training_set)
-    classifier = ObjectClassifier.load(model, expected_feature_config=data.feature_config)
-    assert classifier.hyper_parameters["kernel"] == training_fit.DEFAULT_KERNEL
+    classifier = load_model(model, expected_feature_config=data.feature_config)
+    assert classifier.hyper_parameters["kernel"] == DEFAULT_KERNEL
     assert classifier.predict(data.features).tolist() == data.labels.tolist()
     # a model trained with other features is refused where these are expected
-    with pytest.raises(ModelLoadError, match="trained with other features: include_shape"):
-        ObjectClassifier.load(model, expected_feature_config=dataclasses.replace(data.feature_config,
+    with pytest.raises(ModelFileError, match="trained with other features: include_shape"):
+        load_model(model, expected_feature_config=dataclasses.replace(data.feature_config,
                                                                                  include_shape=False))
 
 
 def test_train_with_other_features_and_search(tiny_set, tmp_path, capsys):
     path = tiny_set.save(tmp_path / "ts.npz")
     model = tmp_path / "m.npz"
-    assert training_fit.main(["--training-set", str(path), "--out", str(model), "--folds", "3", "--no-plots",
+    assert train_svm.main(["--training-set", str(path), "--out", str(model), "--folds", "3", "--no-plots",
                               "--color-bins", "16", "--no-shape"]) == 0
-    loaded = ObjectClassifier.load(model)
+    loaded = load_model(model)
     assert loaded.feature_config == dataclasses.replace(tiny_set.feature_config, color_bins=16, include_shape=False)
     capsys.readouterr()
-    assert training_fit.main(["--training-set", str(path), "--out", str(model), "--folds", "3", "--no-plots",
+    assert train_svm.main(["--training-set", str(path), "--out", str(model), "--folds", "3", "--no-plots",
                               "--search", "--search-kernels", "linear,rbf", "--search-C", "1,10",
                               "--search-gamma", "scale", "--search-color-bins", "16,32",
                               "--search-normal-bins", "32", "--search-shape", "on"]) == 0
     out = capsys.readouterr().out
     assert "rank" in out and "best: kernel" in out
-    assert ObjectClassifier.load(model).feature_config.normal_bins == 32
+    assert load_model(model).features_.normal_bins == 32
 
 
 def test_command_line_errors(tmp_path, capsys):
-    assert training_fit.main(["--training-set", str(tmp_path / "none.npz")]) == 2
+    assert train_svm.main(["--training-set", str(tmp_path / "none.npz")]) == 2
     assert "cannot read training set" in capsys.readouterr().err
-    assert training_capture.main(["--jobs", "2", "--out", str(tmp_path / "x.npz")]) == 2
+    assert feature_capture.main(["--jobs", "2", "--out", str(tmp_path / "x.npz")]) == 2
     assert "--jobs N > 1 needs --in-process" in capsys.readouterr().err
-    assert training_capture.main(["--in-process", "--models", "nope", "--out", str(tmp_path / "x.npz"),
+    assert feature_capture.main(["--in-process", "--models", "nope", "--out", str(tmp_path / "x.npz"),
                                   "--no-progress"]) == 2
     assert "unknown model 'nope'" in capsys.readouterr().err
     assert not (tmp_path / "x.npz").exists()

@@ -5,6 +5,7 @@ the worker converts it, runs recognition (pipeline + classifier), publishes each
 /detected_objects, and feeds the pick-and-place planner, which writes output_<scene>.yaml once the result is
 stable and, with ~execute, calls pick_place_routine. A bad cloud costs a rate-limited warning, never the node.
 """
+import dataclasses
 import os
 import sys
 import threading
@@ -18,25 +19,27 @@ from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import Float64, Int32, String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..classifier import ModelError, ObjectClassifier
-from ..cloud import CloudFormatError, array_to_cloud_msg, cloud_msg_to_array, make_points
-from ..collision_map import CollisionMap
-from ..config import ConfigError, PipelineConfig
-from ..pick_place import (Detection, PickListError, ResultStabilizer, output_filename,
-                          parse_dropboxes, parse_pick_list, plan_pick_place, send_to_yaml)
-from ..pipeline import PerceptionPipeline
-from ..recognition import ObjectRecognizer
+from ..manipulation.collision_map import CollisionMap
+from ..manipulation.pick_list import PickListError, parse_dropboxes, parse_pick_list
+from ..manipulation.pick_place import Detection, checked_scene_num, output_filename, plan_pick_place, send_to_yaml
+from ..manipulation.stabilizer import ResultStabilizer
+from ..perception.classifier import ClassifierError
+from ..perception.cloud import CloudFormatError, array_to_cloud_msg, cloud_msg_to_array, make_points
+from ..perception.config import BACKENDS, ConfigError, PipelineConfig
+from ..perception.model_file import load_model
+from ..perception.pipeline import PerceptionPipeline
+from ..perception.recognition import ObjectRecognizer
+from ..validation import Checked, InputError, spec
 
 USAGE = """usage: rosrun pr2_perception perception_node _model_path:=MODEL.npz [_backend:=auto] [_min_confidence:=0.6]
              [_output_dir:=DIR] [_stable_frames:=3] [_execute:=false] [_frame_id:=world] [pipeline params...]
 
-Subscribes /pr2/world/points (remappable: /pr2/world/points:=/your/points). Publishes /pcl_noise_filtered, /pcl_downsampled,
-/pcl_passthrough, /pcl_table, /pcl_objects, /pcl_cluster, /object_markers (MarkerArray), /detected_objects.
+Subscribes /pr2/world/points (remappable: /pr2/world/points:=/your/points). Publishes /pcl_noise_filtered,
+/pcl_downsampled, /pcl_passthrough, /pcl_table, /pcl_objects, /pcl_cluster, /object_markers (MarkerArray) and
+/detected_objects.
 Reads /object_list, /dropbox and /test_scene_num, and writes <output_dir>/output_<scene>.yaml once the labels are
 stable for ~stable_frames clouds. Pipeline params (see config/perception.yaml) are read from the private namespace."""
 
-NODE_KEYS = {"model_path", "backend", "min_confidence", "output_dir", "stable_frames", "execute", "frame_id",
-             "test_scene_num", "warn_period_s", "look_around", "turn_tolerance_rad", "turn_timeout_s"}
 # Look at the left, then the right side table. Not the full +-pi/2: turning in place, the stand-in's tucked arm
 # sweeps into the main table's front edge at ~1.44 rad (measured); at 1.2 rad the side table and its dropbox fill
 # the view (~25k dropbox points) and nothing is touched.
@@ -51,46 +54,38 @@ CLUSTER_COLOURS = np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 13
 
 
 @dataclass(frozen=True)
-class PerceptionNodeConfig:
-    model_path: str
-    pipeline: PipelineConfig
-    backend: Optional[str] = None
-    min_confidence: float = 0.6
+class PerceptionNodeConfig(Checked):
+    """The node's private params (read once at start-up); every other private param is a pipeline param."""
+    error = ConfigError
+
+    model_path: str = spec(nonempty=True)
+    pipeline: PipelineConfig = PipelineConfig()
+    backend: Optional[str] = spec(None, choices=BACKENDS)   # None: the pipeline config's
+    min_confidence: float = spec(0.6, ge=0.0, le=1.0)
     output_dir: str = "."
-    stable_frames: int = 3
+    stable_frames: int = spec(3, ge=1)
     execute: bool = False
-    frame_id: str = "world"
-    test_scene_num: Optional[int] = None   # default: the global /test_scene_num the launch file sets
-    warn_period_s: float = 5.0
+    frame_id: str = spec("world", nonempty=True)
+    test_scene_num: Optional[int] = spec(None, ge=1)   # default: the global /test_scene_num the launch file sets
+    warn_period_s: float = spec(5.0, gt=0)
     look_around: bool = True       # with execute: turn to the side tables for the collision map first
-    turn_tolerance_rad: float = 0.01
-    turn_timeout_s: float = 60.0
+    turn_tolerance_rad: float = spec(0.01, gt=0)
+    turn_timeout_s: float = spec(60.0, gt=0)
 
     @classmethod
-    def from_params(cls):
-        private = rospy.get_param("~", {}) or {}
-        pipeline = PipelineConfig.from_dict({k: v for k, v in private.items() if k not in NODE_KEYS})
-        model_path = private.get("model_path", "")
-        if not model_path:
-            raise ValueError("~model_path is not set: train a model (rosrun pr2_perception train_svm.py) and pass "
-                             "_model_path:=... or the launch file's model:=... argument")
-        cfg = cls(model_path=os.path.expanduser(str(model_path)), pipeline=pipeline,
-                  backend=private.get("backend") or None,
-                  min_confidence=float(private.get("min_confidence", cls.min_confidence)),
-                  output_dir=os.path.expanduser(str(private.get("output_dir", cls.output_dir))),
-                  stable_frames=int(private.get("stable_frames", cls.stable_frames)),
-                  execute=bool(private.get("execute", cls.execute)),
-                  frame_id=str(private.get("frame_id", cls.frame_id)),
-                  test_scene_num=private.get("test_scene_num"),
-                  warn_period_s=float(private.get("warn_period_s", cls.warn_period_s)),
-                  look_around=bool(private.get("look_around", cls.look_around)),
-                  turn_tolerance_rad=float(private.get("turn_tolerance_rad", cls.turn_tolerance_rad)),
-                  turn_timeout_s=float(private.get("turn_timeout_s", cls.turn_timeout_s)))
-        if not 0.0 <= cfg.min_confidence <= 1.0:
-            raise ValueError(f"~min_confidence must be in [0, 1], got {cfg.min_confidence}")
-        if cfg.stable_frames < 1:
-            raise ValueError(f"~stable_frames must be >= 1, got {cfg.stable_frames}")
-        return cfg
+    def from_params(cls, private):
+        """From rospy.get_param("~"): ConfigError naming the param (e.g. `~min_confidence = 2.0: must be <= 1.0`)."""
+        private = dict(private or {})
+        if not private.get("model_path"):
+            raise ConfigError("~model_path is not set: train a model (rosrun pr2_perception train_svm.py) and pass "
+                              "_model_path:=... or the launch file's model:=... argument")
+        node_keys = {f.name for f in dataclasses.fields(cls)} - {"pipeline"}
+        node = {k: v for k, v in private.items() if k in node_keys}
+        pipeline = PipelineConfig.from_dict({k: v for k, v in private.items() if k not in node_keys}, "~")
+        for key in ("model_path", "output_dir"):
+            if isinstance(node.get(key), str):
+                node[key] = os.path.expanduser(node[key])
+        return cls.from_dict(dict(node, pipeline=pipeline), "~")
 
 
 class _Latest:
@@ -118,7 +113,7 @@ class PerceptionNode:
         from ..msg import DetectedObject, DetectedObjectsArray
         self._msg_types = (DetectedObject, DetectedObjectsArray)
         self.config = config
-        classifier = ObjectClassifier.load(config.model_path)  # ModelError: fatal in main()
+        classifier = load_model(config.model_path)  # ModelFileError: fatal in main()
         pipeline = PerceptionPipeline(config.pipeline, backend=config.backend, logger=_RosLogger())
         self.recognizer = ObjectRecognizer(pipeline, classifier, config.min_confidence)
         self.stabilizer = ResultStabilizer(frames_required=config.stable_frames)
@@ -230,26 +225,36 @@ class PerceptionNode:
     # --- pr2_mover ---
 
     def _mover(self, recognition):
-        scene = self.config.test_scene_num or rospy.get_param("/test_scene_num", None)
-        if scene is None:
-            rospy.logwarn_throttle(self.config.warn_period_s, "perception_node: no /test_scene_num; no YAML written")
-            return
+        if self.config.test_scene_num is not None:
+            scene = self.config.test_scene_num
+        else:
+            try:  # a bool, float or string is refused, never coerced: it would overwrite another scene's result
+                scene = checked_scene_num(rospy.get_param("/test_scene_num"), "/test_scene_num")
+            except KeyError:
+                rospy.logwarn_throttle(self.config.warn_period_s, "perception_node: no /test_scene_num; no YAML "
+                                       "written (waiting for it)")
+                return
+            except PickListError as exc:
+                rospy.logwarn_throttle(self.config.warn_period_s, f"perception_node: {exc}; no YAML written "
+                                       "(retrying with every cloud)")
+                return
         if scene != self.scene_num:  # a new scene: start over
             self.scene_num, self.written = scene, None
             self.stabilizer.reset()
         detections = [Detection(o.label, o.full_cluster, o.confidence) for o in recognition.objects]
         if not self.stabilizer.update(detections):
             return
-        self.pr2_mover(list(self.stabilizer.result.detections), int(scene))
+        self.pr2_mover(list(self.stabilizer.result.detections), scene)
 
     def pr2_mover(self, detections, scene):
         try:
-            dropboxes = parse_dropboxes(rospy.get_param("/dropbox"))
-            pick_list = parse_pick_list(rospy.get_param("/object_list"), dropboxes)
+            dropboxes = parse_dropboxes(_required_param("/dropbox"))
+            pick_list = parse_pick_list(_required_param("/object_list"), dropboxes)
             plan = plan_pick_place(scene, pick_list, dropboxes, detections)
-        except (KeyError, PickListError, ValueError) as exc:
-            rospy.logerr(f"perception_node: cannot plan scene {scene}: {exc}")
-            self.stabilizer.reset()  # try again on later clouds (the params may arrive)
+        except PickListError as exc:
+            rospy.logerr_throttle(self.config.warn_period_s, f"perception_node: cannot plan scene {scene}: {exc} "
+                                  "(retrying: the params may still arrive)")
+            self.stabilizer.reset()
             return
         path = send_to_yaml(output_filename(scene, self.config.output_dir), plan.yaml_dicts())
         self.written = path
@@ -329,6 +334,14 @@ class PerceptionNode:
                 rospy.logerr(f"perception_node: pick_place_routine {req.object_name} failed: {exc}")
 
 
+def _required_param(name):
+    try:
+        return rospy.get_param(name)
+    except KeyError:
+        raise PickListError(f"param {name} is not set (load config/dropbox.yaml and a pick list, as "
+                            "pick_place_project.launch does)") from None
+
+
 def _pose(position):
     pose = Pose()
     pose.position.x, pose.position.y, pose.position.z = position
@@ -355,8 +368,8 @@ def main(argv=None):
         return 0
     rospy.init_node("perception_node")
     try:
-        node = PerceptionNode(PerceptionNodeConfig.from_params())
-    except (ConfigError, ModelError, ValueError, OSError) as exc:
+        node = PerceptionNode(PerceptionNodeConfig.from_params(rospy.get_param("~", {})))
+    except (InputError, ClassifierError, OSError) as exc:
         rospy.logfatal(f"perception_node: cannot start: {exc}")
         return 1
     node.start()

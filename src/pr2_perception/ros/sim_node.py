@@ -20,10 +20,11 @@ from sensor_msgs.msg import Image, JointState, PointCloud2
 from std_msgs.msg import Float64
 
 from ..atomic import atomic_write_text
-from ..cloud import array_to_cloud_msg
-from ..sim.camera import CameraConfig
-from ..sim.models import ModelError
-from ..sim.world import SceneError, SceneSpec, Simulator
+from ..perception.cloud import array_to_cloud_msg
+from ..perception.config import ConfigError
+from ..sim.camera_config import CameraConfig
+from ..sim.world import SceneSpec, Simulator
+from ..validation import Checked, InputError, spec
 
 USAGE = """usage: rosrun pr2_perception pr2_sim [_world:=test1] [_models_dir:=DIR] [_rate:=2.0] [_noise:=true]
                                     [_width:=640] [_height:=480] [_seed:=0]
@@ -35,32 +36,28 @@ path to a scene YAML; ~models_dir a model library searched before the built-in m
 
 
 @dataclass(frozen=True)
-class SimNodeConfig:
-    world: str = "test1"
+class SimNodeConfig(Checked):
+    error = ConfigError
+
+    world: str = spec("test1", nonempty=True)
     models_dir: Optional[str] = None
-    rate: float = 2.0           # clouds per second (wall clock); physics advances 1/rate s per cloud
+    rate: float = spec(2.0, gt=0)   # clouds per second (wall clock); physics advances 1/rate s per cloud
     noise: bool = True
-    width: int = 640
-    height: int = 480
-    seed: int = 0
+    width: int = spec(640, ge=1)
+    height: int = spec(480, ge=1)
+    seed: int = spec(0, ge=0)
     report_dir: Optional[str] = None   # evaluation: pick outcomes + an overhead PNG after each pick go here
 
+    def check(self):
+        if self.models_dir and not os.path.isdir(self.models_dir):
+            raise ConfigError(f"models_dir = {self.models_dir!r}: is not a folder")
+
     @classmethod
-    def from_params(cls):
-        d = cls()
-        cfg = cls(world=str(rospy.get_param("~world", d.world)),
-                  models_dir=rospy.get_param("~models_dir", "") or None,
-                  rate=float(rospy.get_param("~rate", d.rate)),
-                  noise=bool(rospy.get_param("~noise", d.noise)),
-                  width=int(rospy.get_param("~width", d.width)),
-                  height=int(rospy.get_param("~height", d.height)),
-                  seed=int(rospy.get_param("~seed", d.seed)),
-                  report_dir=rospy.get_param("~report_dir", "") or None)
-        if cfg.rate <= 0:
-            raise ValueError(f"~rate must be > 0, got {cfg.rate}")
-        if cfg.models_dir and not os.path.isdir(cfg.models_dir):
-            raise ValueError(f"~models_dir {cfg.models_dir!r} is not a folder")
-        return cfg
+    def from_params(cls, private):
+        """From rospy.get_param("~"); an empty models_dir or report_dir (a launch default) means none."""
+        private = {k: (None if k in ("models_dir", "report_dir") and v == "" else v)
+                   for k, v in dict(private or {}).items()}
+        return cls.from_dict(private, "~")
 
 
 class SimNode:
@@ -70,7 +67,7 @@ class SimNode:
         self._responses = (SpawnModelResponse, CaptureSampleResponse, DeleteModelResponse)
         self.config = config
         self.lock = threading.Lock()
-        camera = CameraConfig(width=config.width, height=config.height, noise=config.noise).validate()
+        camera = CameraConfig(width=config.width, height=config.height, noise=config.noise)
         spec = SceneSpec.load(config.world)  # SceneError: reported by main() before anything starts
         self.sim = Simulator(models_dirs=[config.models_dir] if config.models_dir else [], camera=camera,
                              seed=config.seed, floor=bool(spec.fixtures))
@@ -104,7 +101,7 @@ class SimNode:
         try:
             with self.lock:
                 self.sim.spawn_model(req.model_name)
-        except ModelError as exc:
+        except InputError as exc:  # an unknown or broken model
             rospy.logwarn("pr2_sim: spawn_model %r: %s", req.model_name, exc)
             return ok_type(False, str(exc))
         return ok_type(True, f"spawned {req.model_name}")
@@ -123,7 +120,7 @@ class SimNode:
         The pick position is the request's (perception's), never the simulator's truth. The whole motion runs under
         the lock (pybullet is single-threaded), so clouds pause while the arm moves.
         """
-        from ..sim.manipulation import PickPlaceExecutor
+        from ..sim.pick_place_executor import PickPlaceExecutor
         from ..srv import PickPlaceResponse
         pick = (req.pick_pose.position.x, req.pick_pose.position.y, req.pick_pose.position.z)
         place = (req.place_pose.position.x, req.place_pose.position.y, req.place_pose.position.z)
@@ -222,8 +219,8 @@ def main(argv=None):
         return 0
     rospy.init_node("pr2_sim")
     try:
-        node = SimNode(SimNodeConfig.from_params())
-    except (SceneError, ModelError, ValueError) as exc:
+        node = SimNode(SimNodeConfig.from_params(rospy.get_param("~", {})))
+    except InputError as exc:
         rospy.logfatal("pr2_sim: cannot start: %s", exc)
         return 1
     try:

@@ -8,30 +8,22 @@ from dataclasses import dataclass
 import rospy
 from sensor_msgs.msg import PointCloud2
 
-from ..cloud import array_to_cloud_msg
-from ..synthetic import CameraModel, render_tabletop
+from ..perception.cloud import array_to_cloud_msg
+from ..perception.config import ConfigError
+from ..sim.synthetic import CameraModel, render_tabletop
+from ..validation import Checked, InputError, spec
 
 
 @dataclass(frozen=True)
-class SyntheticCameraConfig:
-    rate_hz: float = 1.0
-    frame_id: str = "world"
-    width: int = 640
-    height: int = 480
-    noise: bool = True
-    seed: int = 0
+class SyntheticCameraConfig(Checked):
+    error = ConfigError
 
-    @classmethod
-    def from_params(cls):
-        cfg = cls(rate_hz=float(rospy.get_param("~rate_hz", cls.rate_hz)),
-                  frame_id=str(rospy.get_param("~frame_id", cls.frame_id)),
-                  width=int(rospy.get_param("~width", cls.width)),
-                  height=int(rospy.get_param("~height", cls.height)),
-                  noise=bool(rospy.get_param("~noise", cls.noise)),
-                  seed=int(rospy.get_param("~seed", cls.seed)))
-        if cfg.rate_hz <= 0 or cfg.width <= 0 or cfg.height <= 0:
-            raise ValueError(f"~rate_hz, ~width and ~height must be > 0 (got {cfg.rate_hz}, {cfg.width}, {cfg.height})")
-        return cfg
+    rate_hz: float = spec(1.0, gt=0)
+    frame_id: str = spec("world", nonempty=True)
+    width: int = spec(640, ge=1)
+    height: int = spec(480, ge=1)
+    noise: bool = True
+    seed: int = spec(0, ge=0)
 
 
 class SyntheticCameraNode:
@@ -69,8 +61,8 @@ def main(argv=None):
         return 0
     rospy.init_node("synthetic_camera")
     try:
-        config = SyntheticCameraConfig.from_params()
-    except (ValueError, TypeError) as exc:
+        config = SyntheticCameraConfig.from_dict(rospy.get_param("~", {}), "~")
+    except InputError as exc:
         rospy.logfatal("synthetic_camera: bad parameter: %s", exc)
         return 1
     SyntheticCameraNode(config).spin()

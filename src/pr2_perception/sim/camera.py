@@ -14,38 +14,12 @@ from typing import Optional
 import numpy as np
 import pybullet as p
 
-from ..cloud import pack_rgb
-from ..synthetic import add_sensor_noise
+from ..perception.cloud import pack_rgb
+from .camera_config import CameraConfig
+from .synthetic import add_sensor_noise
 
 NOISE_BODY = -1        # ground-truth body of a noise point
 _SEG_BODY_MASK = (1 << 24) - 1
-
-
-@dataclass(frozen=True)
-class CameraConfig:
-    width: int = 640
-    height: int = 480
-    hfov_rad: float = 1.5
-    min_depth_m: float = 0.5      # the original's depth clip
-    max_depth_m: float = 4.5
-    near_m: float = 0.1           # GL clip planes, just outside the depth clip
-    far_m: float = 5.0
-    noise: bool = True
-    noise_leaf_m: float = 0.02
-    noise_sigma_m: float = 0.025
-
-    @property
-    def vfov_rad(self):
-        return 2.0 * math.atan(math.tan(self.hfov_rad / 2.0) * self.height / self.width)
-
-    def validate(self):
-        if self.width <= 0 or self.height <= 0:
-            raise ValueError(f"camera width/height must be > 0, got {self.width}x{self.height}")
-        if not 0 < self.hfov_rad < math.pi:
-            raise ValueError(f"camera hfov_rad must be in (0, pi), got {self.hfov_rad}")
-        if not 0 < self.near_m < self.min_depth_m < self.max_depth_m < self.far_m:
-            raise ValueError("camera needs 0 < near_m < min_depth_m < max_depth_m < far_m")
-        return self
 
 
 @dataclass
@@ -65,7 +39,7 @@ class RgbdCamera:
     """Renders from a pose whose +x is the viewing direction and +z is up (ROS body convention)."""
 
     def __init__(self, config: Optional[CameraConfig] = None):
-        self.config = (config or CameraConfig()).validate()
+        self.config = config or CameraConfig()
         c = self.config
         self.projection = p.computeProjectionMatrixFOV(
             fov=math.degrees(c.vfov_rad), aspect=c.width / c.height, nearVal=c.near_m, farVal=c.far_m)

@@ -23,9 +23,10 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..validation import InputError
+
 CONVERTER_VERSION = 1          # bump when the canonical output changes: old cache folders are then ignored
 DEFAULT_RGBA = (0.8, 0.8, 0.8, 1.0)
-_IDENTITY = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
 
 # up-axis of a source mesh -> rotation to Gazebo's Z-up, per the COLLADA spec's axis table
 # (Y_UP: right +X, up +Y, in +Z; Z_UP: right +X, up +Z, in -Y; X_UP: right -Y, up +X, in +Z)
@@ -36,44 +37,8 @@ UP_AXIS_ROTATIONS = {
 }
 
 
-class ModelError(Exception):
+class ModelError(InputError):
     """A model that cannot be loaded; the message names the file at fault."""
-
-
-# ----------------------------------------------------------------------------------------------- pose math
-# Poses are ((x, y, z), (qx, qy, qz, qw)), pybullet's order. Pure numpy: no pybullet client needed to parse.
-
-def quat_from_rpy(roll, pitch, yaw):
-    """SDF/URDF rpy (fixed axes X, then Y, then Z: R = Rz Ry Rx) -> (x, y, z, w), like pybullet's."""
-    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
-    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
-    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
-
-
-def quat_matrix(q):
-    x, y, z, w = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
-def quat_mul(a, b):
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
-
-
-def compose(a, b):
-    """Pose b expressed in frame a -> pose in a's parent frame."""
-    pos = np.asarray(a[0]) + quat_matrix(a[1]) @ np.asarray(b[0], float)
-    return tuple(float(v) for v in pos), tuple(float(v) for v in quat_mul(a[1], b[1]))
-
-
-def transform_points(pose, points):
-    return np.asarray(points, float) @ quat_matrix(pose[1]).T + np.asarray(pose[0], float)
 
 
 # ----------------------------------------------------------------------------------------------- meshes

@@ -7,12 +7,14 @@ Gazebo/<Colour> script names), a collision's <surface><friction><ode><mu>, and <
 ignored, as Gazebo replaces it by the spawn pose. Not covered (warned): <include>d sub-models, <plane>/<heightmap>
 geometry, OGRE material scripts (a mesh's own COLLADA material is used instead).
 """
+import math
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from typing import List, Optional, Tuple
 
-from .model_mesh import _IDENTITY, ModelError, compose, quat_from_rpy
+from ..transforms import IDENTITY_POSE as _IDENTITY, compose, quat_from_rpy
+from .model_mesh import ModelError
 
 GAZEBO_DEFAULT_MASS = 1.0        # what Gazebo assumes for a link without <inertial><mass>
 _SCRIPT_COLOURS = {              # Gazebo's stock gazebo.material names -> diffuse rgba
@@ -72,14 +74,30 @@ def sdf_file_of(folder):
     return os.path.join(folder, "model.sdf")
 
 
-def _floats(text, n, where):
+def _floats(text, n, where, positive=False):
+    """n finite numbers from an SDF text (positive: each > 0); ModelError naming `where` otherwise."""
     try:
         vals = tuple(float(x) for x in (text or "").split())
     except ValueError as exc:
         raise ModelError(f"{where}: bad number in {text!r}") from exc
     if len(vals) != n:
         raise ModelError(f"{where}: expected {n} numbers, got {text!r}")
+    if not all(math.isfinite(v) for v in vals):
+        raise ModelError(f"{where} = {text!r}: not a finite number")
+    if positive and not all(v > 0 for v in vals):
+        raise ModelError(f"{where} = {text!r}: must be > 0")
     return vals
+
+
+def _number(elem, path, where, default, positive=False, non_negative=False):
+    """One finite number at elem/path (default when absent), checked; ModelError naming the field."""
+    text = _text(elem, path)
+    if text is None:
+        return default
+    (value,) = _floats(text, 1, f"{where} <{path}>")
+    if positive and not value > 0 or non_negative and not value >= 0:
+        raise ModelError(f"{where} <{path}> = {text!r}: must be {'> 0' if positive else '>= 0'}")
+    return value
 
 
 def _pose(elem, where):
@@ -87,7 +105,7 @@ def _pose(elem, where):
     pe = elem.find("pose")
     if pe is None or not (pe.text or "").strip():
         return _IDENTITY
-    x, y, z, r, p, w = _floats(pe.text, 6, where)
+    x, y, z, r, p, w = _floats(pe.text, 6, f"{where} <{elem.tag}> <pose>")
     if pe.get("degrees", "false").lower() in ("true", "1"):
         r, p, w = (v * 3.141592653589793 / 180.0 for v in (r, p, w))
     return (x, y, z), quat_from_rpy(r, p, w)
@@ -119,11 +137,16 @@ def parse_sdf(path, resolve_uri):
     for link in links:
         lpose = _pose(link, path)
         inertial = link.find("inertial")
-        mass = float(_text(inertial, "mass", GAZEBO_DEFAULT_MASS)) if inertial is not None else GAZEBO_DEFAULT_MASS
+        where = f"{path} (link {link.get('name', '')!r})"
+        # a dynamic body needs a positive mass and inertia (pybullet takes mass 0 as "fixed in space", and a
+        # negative one makes the body float); a static model's mass is never used
+        mass = (GAZEBO_DEFAULT_MASS if inertial is None else
+                _number(inertial, "mass", where, GAZEBO_DEFAULT_MASS, positive=not out.static, non_negative=True))
         ipose = compose(lpose, _pose(inertial, path)) if inertial is not None else lpose
         diag = None
         if inertial is not None and inertial.find("inertia") is not None:
-            diag = tuple(float(_text(inertial, f"inertia/{k}", 0.0)) for k in ("ixx", "iyy", "izz"))
+            diag = tuple(_number(inertial, f"inertia/{k}", where, 0.0, positive=not out.static, non_negative=True)
+                         for k in ("ixx", "iyy", "izz"))
         inertials.append((mass, ipose, diag))
         for tag, dest in (("visual", out.visuals), ("collision", out.collisions)):
             for elem in link.findall(tag):
@@ -148,18 +171,23 @@ def _geometry(elem, origin, path, resolve_uri, warnings):
     shape = g[0]
     out = SdfGeometry(name=name, origin=origin, kind=shape.tag)
     if shape.tag == "box":
-        out.size = _floats(_text(shape, "size"), 3, where)
+        out.size = _floats(_text(shape, "size"), 3, f"{where} <box><size>", positive=True)
     elif shape.tag == "cylinder":
-        out.size = (float(_text(shape, "radius", "0")), float(_text(shape, "length", "0")))
+        out.size = (_number(shape, "radius", where, None, positive=True),
+                    _number(shape, "length", where, None, positive=True))
+        if None in out.size:
+            raise ModelError(f"{where}: <cylinder> needs <radius> and <length>")
     elif shape.tag == "sphere":
-        out.size = (float(_text(shape, "radius", "0")),)
+        out.size = (_number(shape, "radius", where, None, positive=True),)
+        if None in out.size:
+            raise ModelError(f"{where}: <sphere> needs <radius>")
     elif shape.tag == "mesh":
         out.uri = _text(shape, "uri")
         if not out.uri:
             raise ModelError(f"{where}: <mesh> without <uri>")
         out.mesh = resolve_uri(out.uri, os.path.dirname(path))
         if _text(shape, "scale"):
-            out.scale = _floats(_text(shape, "scale"), 3, where)
+            out.scale = _floats(_text(shape, "scale"), 3, f"{where} <mesh><scale>", positive=True)
         if shape.find("submesh") is not None:
             warnings.append(f"{where}: <submesh> is ignored; the whole mesh is used")
     else:
@@ -169,11 +197,9 @@ def _geometry(elem, origin, path, resolve_uri, warnings):
     if mat is not None:
         colour = _text(mat, "diffuse") or _text(mat, "ambient")
         if colour:
-            vals = tuple(float(v) for v in colour.split())
+            vals = _floats(colour, len(colour.split()), f"{where} <material> colour")
             out.rgba = (vals + (1.0,))[:4]
         elif _text(mat, "script/name") in _SCRIPT_COLOURS:
             out.rgba = _SCRIPT_COLOURS[_text(mat, "script/name")]
-    mu = _text(elem, "surface/friction/ode/mu")
-    if mu is not None:
-        out.friction = float(mu)
+    out.friction = _number(elem, "surface/friction/ode/mu", where, None, non_negative=True)
     return out

@@ -13,7 +13,7 @@ from typing import List, Optional, Sequence
 import numpy as np
 import pybullet as p
 
-from .robot import GRIPPER_DOWN
+from ..manipulation.grasp import GRIPPER_DOWN
 
 # The arm as capsules for testing it against the perceived cloud: (from link, to link or None, radius); None: the
 # palm's front, 0.13 ahead of the wrist along the approach axis (the fingers are checked by grasp.plan_grasp).

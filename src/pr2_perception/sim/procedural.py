@@ -173,7 +173,7 @@ def object_texture(name):
     if d.shape == "bottle":
         return _noisy(_bottle_texture(d, rng), rng)
     atlas = Image.new("RGB", (3 * CELL, 2 * CELL))
-    for face, (col, row, kind) in _BOX_CELLS.items():
+    for col, row, kind in _BOX_CELLS.values():
         atlas.paste(_panel(d, kind, rng), (col * CELL, row * CELL))
     return _noisy(atlas, rng)
 
@@ -225,7 +225,7 @@ def _bottle_mesh(d, shrink=0.0, segments=48):
     a, b = d.size[0] / 2 - shrink, d.size[1] / 2 - shrink
     h = d.size[2] - 2 * shrink
     cap_r = 0.011
-    label_v, cap_v = (0.25, 1.0), (0.0, 0.25)            # atlas bands (v ranges)
+    label_v = (0.25, 1.0)                                # the label band of the atlas (v range)
     rings = [(0.0, a, b, label_v[0]), (0.76 * h, a, b, label_v[1]),           # (z, ax, ay, v)
              (0.76 * h, a, b, 0.1), (0.81 * h, 0.8 * a, 0.8 * b, 0.1), (0.84 * h, cap_r, cap_r, 0.1),
              (0.95 * h, cap_r, cap_r, 0.1), (h, 0.25 * cap_r, 0.25 * cap_r, 0.1)]

@@ -42,8 +42,6 @@ _LEFT_SEEDS = ((0.0, 0.3, 0.0, -1.5, 0.0, -1.2, 0.0),
                (0.0, 0.0, 0.0, -1.0, 0.0, -1.0, 0.0))
 _RANDOM_SEEDS = 40
 
-# Gripper pointing straight down: the tool frame's +x (approach axis) along world -z.
-GRIPPER_DOWN = tuple(p.getQuaternionFromEuler((0.0, math.pi / 2, 0.0)))
 
 # Reach of the tool frame from the shoulder pan axis (0.1 + 0.4 + 0.321 + 0.18) plus margin; used to reject
 # hopeless IK targets before spending restarts on them.

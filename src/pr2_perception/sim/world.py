@@ -14,41 +14,73 @@ from typing import Dict, Optional, Tuple
 import numpy as np
 import pybullet as p
 
+from ..head_camera import TRAINING_POSITION
+from ..resources import worlds_dir
+from ..validation import Checked, InputError, spec
 from ..yaml_file import read_yaml
-from .camera import CameraConfig, RgbdCamera, RgbdFrame
+from .camera import RgbdCamera, RgbdFrame
+from .camera_config import CameraConfig
 from .models import ModelLibrary, model_pose
 from .robot import Pr2Standin
 
-WORLDS_DIR = os.path.normpath(os.path.join(os.path.dirname(__file__), "..", "..", "..", "config", "worlds"))
-# where a training object floats while it is captured: the middle of the table region, in front of the camera
-TRAINING_POSITION = (0.55, 0.0, 0.72)
 FLOOR_RGBA = (0.5, 0.5, 0.5, 1.0)
 
 
-class SceneError(ValueError):
+class SceneError(InputError):
     """A scene file that cannot be read or describes an impossible scene; the message names the file/key."""
 
 
 @dataclass(frozen=True)
-class Placement:
-    name: str
-    model: str
-    position: Tuple[float, float, float]
-    rpy: Tuple[float, float, float] = (0.0, 0.0, 0.0)
+class Placement(Checked):
+    """A model placed in the world: its model origin at `position`, turned by roll, pitch, yaw (radians)."""
+    error = SceneError
+
+    name: str = spec(nonempty=True)
+    model: str = spec(nonempty=True)
+    position: Tuple[float, float, float] = spec()
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
     on_top_of: Optional[str] = None  # fixtures only: stand on that fixture (position z is then an offset)
+
+    @property
+    def rpy(self):
+        return (self.roll, self.pitch, self.yaw)
 
     @property
     def orientation(self):
         return p.getQuaternionFromEuler(self.rpy)
 
+    @classmethod
+    def from_dict(cls, data, key="", complete=False):
+        """The model defaults to the name (`{name: soap, position: [...]}`); `name` to the model."""
+        if isinstance(data, dict) and ("model" in data) != ("name" in data):
+            data = dict(data, **{"name" if "model" in data else "model": data.get("model", data.get("name"))})
+        return super().from_dict(data, key, complete)
+
 
 @dataclass(frozen=True)
-class SceneSpec:
-    name: str
-    test_scene_num: Optional[int]
-    fixtures: Tuple[Placement, ...]
-    objects: Tuple[Placement, ...]
+class SceneSpec(Checked):
+    error = SceneError
+
+    name: str = spec(nonempty=True)
+    test_scene_num: Optional[int] = spec(None, ge=1)
+    fixtures: Tuple[Placement, ...] = ()
+    objects: Tuple[Placement, ...] = ()
     path: Optional[str] = None
+
+    def check(self):
+        names = [pl.name for pl in self.fixtures + self.objects]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise SceneError(f"name {dup[0]!r} is used twice")
+        fixture_names = {f.name for f in self.fixtures}
+        for i, f in enumerate(self.fixtures):
+            if f.on_top_of is not None and f.on_top_of not in fixture_names:
+                raise SceneError(f"fixtures[{i}].on_top_of = {f.on_top_of!r}: no fixture of that name")
+        for i, o in enumerate(self.objects):
+            if o.on_top_of is not None:
+                raise SceneError(f"objects[{i}].on_top_of = {o.on_top_of!r}: only fixtures stand on fixtures")
 
     @classmethod
     def load(cls, name_or_path):
@@ -56,72 +88,33 @@ class SceneSpec:
         path = world_path(name_or_path)
         data = read_yaml(path, SceneError, "world")
         try:
-            return cls.from_dict(data, path)
+            if not isinstance(data, dict):
+                raise SceneError("expected a mapping with name, fixtures and objects")
+            if "path" in data:
+                raise SceneError("unknown key path")
+            data = dict(data, path=path)
+            data.setdefault("name", os.path.splitext(os.path.basename(path))[0])
+            for key in ("fixtures", "objects"):   # `objects:` with nothing under it is an empty list
+                if data.get(key) is None:
+                    data[key] = ()
+            return cls.from_dict(data)
         except SceneError as exc:
             raise SceneError(f"{path}: {exc}") from None
-
-    @classmethod
-    def from_dict(cls, data, path=None):
-        if not isinstance(data, dict):
-            raise SceneError("expected a mapping with name, fixtures and objects")
-        unknown = set(data) - {"name", "test_scene_num", "fixtures", "objects"}
-        if unknown:
-            raise SceneError(f"unknown key {sorted(unknown)[0]}")
-        fixtures = tuple(_placement(d, f"fixtures[{i}]", allow_on=True) for i, d in enumerate(data.get("fixtures") or []))
-        objects = tuple(_placement(d, f"objects[{i}]") for i, d in enumerate(data.get("objects") or []))
-        names = [pl.name for pl in fixtures + objects]
-        dup = sorted({n for n in names if names.count(n) > 1})
-        if dup:
-            raise SceneError(f"name {dup[0]!r} is used twice")
-        fixture_names = {f.name for f in fixtures}
-        for i, f in enumerate(fixtures):
-            if f.on_top_of is not None and f.on_top_of not in fixture_names:
-                raise SceneError(f"fixtures[{i}].on_top_of: no fixture named {f.on_top_of!r}")
-        num = data.get("test_scene_num")
-        if num is not None and (not isinstance(num, int) or isinstance(num, bool)):
-            raise SceneError(f"test_scene_num = {num!r}: expected a whole number")
-        return cls(str(data.get("name") or os.path.splitext(os.path.basename(path or "scene"))[0]), num,
-                   fixtures, objects, path)
 
 
 def world_path(name_or_path):
     """Resolve `test1`, `1`, `test1.yaml` (in config/worlds/) or a path to an existing scene file."""
     name = str(name_or_path)
     candidates = [name]
+    folder = worlds_dir()
     if os.path.sep not in name:
         stem = f"test{name}" if name.isdigit() else name
-        candidates += [os.path.join(WORLDS_DIR, stem), os.path.join(WORLDS_DIR, stem + ".yaml")]
+        candidates += [os.path.join(folder, stem), os.path.join(folder, stem + ".yaml")]
     for c in candidates:
         if os.path.isfile(c):
             return os.path.abspath(c)
-    known = sorted(os.path.splitext(f)[0] for f in os.listdir(WORLDS_DIR)) if os.path.isdir(WORLDS_DIR) else []
-    raise SceneError(f"no world {name_or_path!r}: not a file, and not one of {', '.join(known)} in {WORLDS_DIR}")
-
-
-def _placement(d, key, allow_on=False):
-    if not isinstance(d, dict):
-        raise SceneError(f"{key}: expected a mapping with name, model, position")
-    allowed = {"name", "model", "position", "yaw", "roll", "pitch"} | ({"on_top_of"} if allow_on else set())
-    unknown = set(d) - allowed
-    if unknown:
-        raise SceneError(f"{key}: unknown key {sorted(unknown)[0]}")
-    model = d.get("model", d.get("name"))
-    if not isinstance(model, str) or not model:
-        raise SceneError(f"{key}.model: expected a model name")
-    pos = d.get("position")
-    if not (isinstance(pos, (list, tuple)) and len(pos) == 3 and all(_is_number(v) for v in pos)):
-        raise SceneError(f"{key}.position = {pos!r}: expected [x, y, z] in metres")
-    angles = []
-    for a in ("roll", "pitch", "yaw"):
-        v = d.get(a, 0.0)
-        if not _is_number(v):
-            raise SceneError(f"{key}.{a} = {v!r}: expected radians")
-        angles.append(float(v))
-    return Placement(str(d.get("name", model)), model, tuple(float(v) for v in pos), tuple(angles), d.get("on_top_of"))
-
-
-def _is_number(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    known = sorted(os.path.splitext(f)[0] for f in os.listdir(folder)) if os.path.isdir(folder) else []
+    raise SceneError(f"no world {name_or_path!r}: not a file, and not one of {', '.join(known)} in {folder}")
 
 
 @dataclass(frozen=True)

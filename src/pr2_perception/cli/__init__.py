@@ -1,0 +1,1 @@
+"""The argparse mains behind scripts/ (each script is a two-line entry point)."""

@@ -1,0 +1,96 @@
+"""`evaluate_scenes`: score the output_<n>.yaml files the ROS run wrote against the simulator's ground truth, draw
+each scene's clusters, and write results/summary.json plus a printed table (the end of `make demo`)."""
+import argparse
+import json
+import statistics
+import sys
+from pathlib import Path
+
+from ..atomic import atomic_write_text
+from ..evaluation.scenes import annotate, execution_summary, judge_output, true_surface_centroids
+from ..manipulation.pick_list import read_dropboxes, read_pick_list
+from ..manipulation.pick_place import output_filename
+from ..perception.config import PipelineConfig
+from ..perception.model_file import load_model
+from ..perception.pipeline import PerceptionPipeline
+from ..perception.recognition import ObjectRecognizer
+from ..resources import config_path, results_dir
+from ..sim.camera_config import CameraConfig
+from ..sim.world import Simulator
+from ..validation import InputError
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(
+        prog="evaluate_scenes",
+        description="Judge results/output_<n>.yaml against the simulator's ground truth (labels, arms, place poses, "
+                    "centroid error), measure perception latency in-process, draw each scene's clusters, and "
+                    "write summary.json.")
+    parser.add_argument("--scenes", nargs="+", type=int, default=[1, 2, 3])
+    parser.add_argument("--results", default=str(results_dir()), help="folder with output_<n>.yaml; PNGs and "
+                        "summary.json go here too (default: %(default)s)")
+    parser.add_argument("--model", required=True, help="the trained model (.npz) the ROS run used")
+    parser.add_argument("--models-dir", action="append", default=[], help="model library used by the run")
+    parser.add_argument("--config", default=str(config_path("perception.yaml")))
+    parser.add_argument("--min-confidence", type=float, default=0.6)
+    parser.add_argument("--latency-runs", type=int, default=5)
+    return parser
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        classifier = load_model(args.model)
+        recognizer = ObjectRecognizer(PerceptionPipeline(PipelineConfig.from_yaml(args.config)), classifier,
+                                      args.min_confidence)
+        dropboxes = read_dropboxes(config_path("dropbox.yaml"))
+        pick_lists = {scene: read_pick_list(config_path(f"pick_list_{scene}.yaml"), dropboxes)
+                      for scene in args.scenes}
+    except InputError as exc:
+        print(f"evaluate_scenes: {exc}", file=sys.stderr)
+        return 2
+    results = Path(args.results)
+    results.mkdir(parents=True, exist_ok=True)
+    summary = {"model": str(args.model), "classes": list(classifier.classes_), "scenes": []}
+    camera = CameraConfig()
+    for scene in args.scenes:
+        pick_list = pick_lists[scene]
+        with Simulator(models_dirs=args.models_dir, camera=camera, seed=scene) as sim:
+            sim.load_scene(scene)
+            truth = true_surface_centroids(sim, sim.object_names())
+            score = judge_output(output_filename(scene, results), scene, pick_list, dropboxes, truth)
+            latencies, recognition, frame = [], None, None
+            for _ in range(max(1, args.latency_runs)):
+                frame = sim.capture()
+                recognition = recognizer.recognize(frame.points)
+                latencies.append(recognition.timings["total"])
+            score.latency_ms = statistics.median(latencies) * 1000
+            annotate(frame, recognition, results / f"scene_{scene}_clusters.png", camera.width)
+        entry = score.summary()
+        entry["execution"] = execution_summary(results / f"execution_{scene}.yaml")
+        summary["scenes"].append(entry)
+    atomic_write_text(results / "summary.json", json.dumps(summary, indent=2) + "\n")
+    print_table(summary)
+    ok = all(s["correctly_labelled"] == s["pick_list_items"] and s["wrong_labels"] == 0 for s in summary["scenes"])
+    return 0 if ok else 1
+
+
+def print_table(summary):
+    print(f"\n{'scene':>5} {'items':>5} {'correct':>7} {'wrong':>5} {'missing':>7} {'centroid err mean/max (mm)':>27}"
+          f" {'latency (ms)':>12}")
+    for s in summary["scenes"]:
+        mean, worst = s["centroid_error_mean_m"], s["centroid_error_max_m"]
+        err = f"{mean * 1000:.1f} / {worst * 1000:.1f}" if mean is not None else "-"
+        print(f"{s['scene']:>5} {s['pick_list_items']:>5} {s['correctly_labelled']:>7} {s['wrong_labels']:>5} "
+              f"{s['missing']:>7} {err:>27} {s['perception_latency_ms']:>12.0f}")
+    executed = [s for s in summary["scenes"] if s.get("execution")]
+    if executed:
+        print(f"\n{'scene':>5} {'picks':>5} {'placed':>6} {'dropped':>7} {'knocked over':<24} "
+              f"{'sim s/pick median/max':>22}")
+        for s in executed:
+            e = s["execution"]
+            knocked = ", ".join(e["knocked_over"]) or "-"
+            t = (f"{e['sim_time_per_pick_median_s']:.1f} / {e['sim_time_per_pick_max_s']:.1f}"
+                 if e["picks"] else "-")
+            print(f"{s['scene']:>5} {e['picks']:>5} {e['placed_in_correct_box']:>6} {e['dropped']:>7} "
+                  f"{knocked:<24} {t:>22}")

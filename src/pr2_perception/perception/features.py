@@ -1,0 +1,216 @@
+"""Object features for one cluster: colour histograms + surface-normal histograms (the seed's features.py) and an
+optional cheap shape descriptor. ROS-free and vectorised.
+
+Clusters are the pipeline's downsampled clusters (PipelineResult.clusters, 1 cm voxels): training must use the same
+clouds, or the normal histograms (which depend on point density) stop matching at run time.
+
+Histograms are the seed's (np.histogram with range (0, 256) for HSV*255 / RGB, (-1, 1) for normals, concatenated,
+normalised to sum 1) with one deliberate difference: a value less than 1e-4 of a bin width below a bin edge counts
+in the bin above it. Float rounding puts values that are exactly on an edge (V*255 of an 8-bit channel, a normal
+component of 0 on an axis-aligned face) a hair below it, which would flip them between bins from one backend or one
+point order to the next.
+"""
+import dataclasses
+from dataclasses import dataclass
+from typing import Tuple
+
+import numpy as np
+from sklearn.base import BaseEstimator, TransformerMixin
+
+from ..head_camera import HEAD_CAMERA_XYZ
+from ..validation import Checked, require, spec
+from ..yaml_file import read_yaml
+from .backends import get_backend
+from .cloud import rgb_to_hsv, unpack_rgb
+from .config import ConfigError
+
+COLOR_RANGE = (0.0, 256.0)
+NORMAL_RANGE = (-1.0, 1.0)
+EDGE_TOLERANCE_BINS = 1e-4
+SHAPE_FEATURES = ("extent_major_m", "extent_middle_m", "extent_minor_m",
+                  "spread_major_m", "spread_middle_m", "spread_minor_m")
+
+
+@dataclass(frozen=True)
+class FeatureConfig(Checked):
+    """How features are computed. Saved with a trained model so run-time features always match training features.
+
+    Normal neighbourhood: every point within normal_radius_m (the seed's PCL setRadiusSearch(0.03)), or, with
+    normal_radius_m = 0, the normal_max_nn nearest points; exactly one of the two is set (python-pcl cannot combine
+    them). include_shape appends SHAPE_FEATURES (see compute_shape_features).
+    """
+    error = ConfigError
+
+    using_hsv: bool = True
+    color_bins: int = spec(32, ge=1)
+    normal_bins: int = spec(32, ge=1)
+    normal_radius_m: float = spec(0.03, ge=0)
+    normal_max_nn: int = spec(0, ge=0)
+    viewpoint: Tuple[float, float, float] = HEAD_CAMERA_XYZ
+    include_shape: bool = False
+
+    def check(self):
+        require((self.normal_radius_m > 0) != (self.normal_max_nn > 0), "normal_radius_m", self.normal_radius_m,
+                f"set exactly one of normal_radius_m and normal_max_nn (now {self.normal_max_nn})", self.error)
+
+    @property
+    def n_features(self):
+        return 3 * self.color_bins + 3 * self.normal_bins + (len(SHAPE_FEATURES) if self.include_shape else 0)
+
+    @classmethod
+    def from_yaml(cls, path, base=None):
+        """From YAML: the fields at the top level or under a `features:` key; missing fields keep `base`'s values
+        (default: the defaults). Errors name the file and the key."""
+        data = read_yaml(path, ConfigError, "feature config")
+        data = {} if data is None else data
+        if isinstance(data, dict) and "features" in data:
+            data = data["features"]
+        if not isinstance(data, dict):
+            raise ConfigError(f"feature config {path}: expected a mapping of FeatureConfig fields")
+        try:
+            return cls.from_dict(dict((base or cls()).to_dict(), **data))
+        except ConfigError as exc:
+            raise ConfigError(f"feature config {path}: {exc}") from None
+
+
+def _normalised_histograms(values, bins, value_range):
+    """(N,C) values -> (C*bins,) float64: one histogram per column, concatenated, divided by the total count.
+
+    np.histogram per column apart from the edge tolerance (module docstring); out-of-range values (a float32 normal
+    component of 1.0000001) are clipped into the end bins instead of dropped. No values: all zeros, never NaN.
+    """
+    lo, hi = value_range
+    n, channels = values.shape
+    idx = np.floor((values - lo) * (bins / (hi - lo)) + EDGE_TOLERANCE_BINS).astype(np.int64)
+    np.clip(idx, 0, bins - 1, out=idx)
+    idx += np.arange(channels, dtype=np.int64) * bins  # one bincount for all channels
+    counts = np.bincount(idx.ravel(), minlength=channels * bins).astype(np.float64)
+    return counts / counts.sum() if n else counts
+
+
+def compute_color_histograms(points, using_hsv=True, bins=32):
+    """(N,4) [x, y, z, packed rgb] -> (3*bins,) float64: HSV*255 (or RGB 0-255) histograms over (0, 256).
+
+    Points whose colour is unknown (NaN rgb, or an (N,3) cloud) are ignored; with none left the result is all zeros
+    (no colour information: the classifier sees the same vector for every colourless cluster).
+    """
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] < 4:
+        return np.zeros(3 * bins)
+    packed = np.ascontiguousarray(points[:, 3], dtype=np.float32)
+    rgb = unpack_rgb(packed[~np.isnan(packed)])
+    values = rgb_to_hsv(rgb) * 255.0 if using_hsv else rgb.astype(np.float64)
+    return _normalised_histograms(values, bins, COLOR_RANGE)
+
+
+def compute_normal_histograms(normals, bins=32):
+    """(N,3) unit normals -> (3*bins,) float64: x, y, z histograms over (-1, 1). NaN normals are ignored."""
+    normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+    return _normalised_histograms(normals[~np.isnan(normals).any(axis=1)], bins, NORMAL_RANGE)
+
+
+def get_normals(points, backend="auto", radius_m=0.03, max_nn=0, viewpoint=HEAD_CAMERA_XYZ):
+    """(N,3) float32 surface normals of (N,3|4) points with the backend (python-pcl NormalEstimation or Open3D
+    estimate_normals), facing `viewpoint`; NaN for a point with fewer than 3 neighbours. See FeatureConfig for
+    radius_m / max_nn."""
+    return get_backend(backend).estimate_normals(points, radius_m, max_nn, viewpoint)
+
+
+def compute_shape_features(points):
+    """(6,) float64 size/shape descriptor in metres, invariant to rotation and point order.
+
+    The cloud's principal axes (PCA of x, y, z): the extents (max - min) along them, largest first, then the standard
+    deviations along them (the point spread), largest first. Colour and normal histograms cannot tell apart two
+    objects of similar colour and shape but different size (the seed's "future work"); these can. Only the visible
+    side is measured, so the values describe one view. Fewer than 2 points: zeros.
+    """
+    xyz = np.asarray(points)[:, :3].astype(np.float64)
+    if len(xyz) < 2:
+        return np.zeros(len(SHAPE_FEATURES))
+    centred = xyz - xyz.mean(axis=0)
+    eigenvalues, axes = np.linalg.eigh(centred.T @ centred / len(xyz))  # ascending
+    projected = centred @ axes
+    extents = np.sort(projected.max(axis=0) - projected.min(axis=0))[::-1]
+    spread = np.sqrt(np.maximum(eigenvalues[::-1], 0.0))
+    return np.concatenate([extents, spread])
+
+
+def extract_features(points, config=None, backend="auto"):
+    """(F,) float64 features of ONE cluster, (M,4) [x, y, z, rgb]: colour histograms, normal histograms and, when
+    config.include_shape, compute_shape_features. Rows with a non-finite x, y or z are dropped first."""
+    config = config or FeatureConfig()
+    points = np.asarray(points, dtype=np.float32)
+    if points.ndim != 2 or points.shape[1] not in (3, 4):
+        raise ValueError(f"a cluster must be an (M,3) or (M,4) array [x, y, z, rgb], got shape {points.shape}")
+    points = points[np.isfinite(points[:, :3]).all(axis=1)]
+    parts = [compute_color_histograms(points, config.using_hsv, config.color_bins)]
+    normals = (get_backend(backend).estimate_normals(points, config.normal_radius_m, config.normal_max_nn,
+                                                     config.viewpoint)
+               if len(points) else np.empty((0, 3), dtype=np.float32))
+    parts.append(compute_normal_histograms(normals, config.normal_bins))
+    if config.include_shape:
+        parts.append(compute_shape_features(points))
+    return np.concatenate(parts)
+
+
+def feature_names(config):
+    """Names of the extract_features columns, e.g. 'h_00', 'normal_z_31', 'shape_extent_major_m'."""
+    channels = "hsv" if config.using_hsv else "rgb"
+    names = [f"{c}_{i:02d}" for c in channels for i in range(config.color_bins)]
+    names += [f"normal_{c}_{i:02d}" for c in "xyz" for i in range(config.normal_bins)]
+    if config.include_shape:
+        names += [f"shape_{name}" for name in SHAPE_FEATURES]
+    return names
+
+
+class FeatureExtractor(TransformerMixin, BaseEstimator):
+    """scikit-learn transformer: a sequence of clusters ((M_i,4) arrays) -> (n_samples, F) float64 features.
+
+    Parameters are the FeatureConfig fields plus the backend (name or Backend instance). It learns nothing, so
+    fit() only validates the parameters; transform() works unfitted too (sklearn's "stateless" tag).
+    X is a list of clouds, not a 2-D feature matrix, so there is no n_features_in_ and sklearn's generic
+    check_estimator (which feeds 2-D numeric arrays) does not apply; the tests run the contract checks that do
+    (clone, get_params/set_params, fit returns self, output shape and dtype).
+    """
+
+    def __init__(self, using_hsv=True, color_bins=32, normal_bins=32, normal_radius_m=0.03, normal_max_nn=0,
+                 viewpoint=HEAD_CAMERA_XYZ, include_shape=False, backend="auto"):
+        self.using_hsv = using_hsv
+        self.color_bins = color_bins
+        self.normal_bins = normal_bins
+        self.normal_radius_m = normal_radius_m
+        self.normal_max_nn = normal_max_nn
+        self.viewpoint = viewpoint
+        self.include_shape = include_shape
+        self.backend = backend
+
+    @classmethod
+    def from_config(cls, config, backend="auto"):
+        return cls(**dataclasses.asdict(config), backend=backend)
+
+    @property
+    def config(self):
+        """The FeatureConfig of the current parameters (raises ConfigError if they are invalid)."""
+        return FeatureConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(FeatureConfig)})
+
+    def fit(self, X, y=None):
+        self.config_ = self.config
+        self.backend_ = get_backend(self.backend)
+        self.n_features_out_ = self.config_.n_features
+        return self
+
+    def transform(self, X):
+        if isinstance(X, np.ndarray) and X.ndim == 2:
+            raise ValueError("X is a single 2-D array: pass a sequence of clusters, e.g. [cloud] for one cluster")
+        config, backend = self.config, get_backend(self.backend)  # cheap; keeps transform() valid unfitted
+        rows = [extract_features(cloud, config, backend) for cloud in X]
+        return np.vstack(rows) if rows else np.empty((0, config.n_features))
+
+    def get_feature_names_out(self, input_features=None):
+        return np.asarray(feature_names(self.config), dtype=object)
+
+    def _more_tags(self):
+        return {"stateless": True, "requires_fit": False}
+
+    def __sklearn_is_fitted__(self):
+        return True

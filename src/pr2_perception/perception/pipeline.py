@@ -1,0 +1,206 @@
+"""The tabletop perception pipeline: filters -> RANSAC table plane -> Euclidean clusters (the seed's pcl_callback
+without ROS).
+
+Every stage keeps track of which input point each surviving point came from (``source``: one representative per
+point), so colour stays exact and tests can score clusters against ground truth, and of which input points each
+surviving point stands for (``owner``: the voxel grid merges many into one), so a cluster can be expanded back to
+full resolution: its centroid is then the mean of every sensor point on the object, not of voxel centres. Bad input
+never raises out of run(): the result says why it is empty or partial (``result.reason``).
+"""
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from .backends import get_backend
+from .cloud import drop_nan_points
+from .config import PipelineConfig
+
+# stage name in result.stages/timings for each filter (the seed's topic names without "pcl_")
+STAGE_NAMES = {"outlier_removal": "noise_filtered", "voxel_grid": "downsampled", "passthrough": "passthrough"}
+_EMPTY = np.empty((0, 4), dtype=np.float32)
+
+
+@dataclass
+class PipelineResult:
+    clusters: List[np.ndarray] = field(default_factory=list)        # (M_i,4) float32 per object, largest first
+    cluster_sources: List[np.ndarray] = field(default_factory=list)  # per cluster: index into the input of each point
+    table: np.ndarray = field(default_factory=lambda: _EMPTY)
+    objects: np.ndarray = field(default_factory=lambda: _EMPTY)
+    cluster_members: List[np.ndarray] = field(default_factory=list)  # per cluster: every input point it stands for
+    full_clusters: List[np.ndarray] = field(default_factory=list)    # per cluster: those input points (M'_i,4)
+    stage_sources: Dict[str, np.ndarray] = field(default_factory=dict)  # stage -> source index of each point
+    plane: Optional[np.ndarray] = None                               # (a, b, c, d), unit normal, or None
+    stages: Dict[str, np.ndarray] = field(default_factory=dict)
+    timings: Dict[str, float] = field(default_factory=dict)
+    reason: Optional[str] = None                                     # why the result is empty or partial
+
+    @property
+    def ok(self):
+        return self.reason is None
+
+    def centroids(self):
+        """(K,3) float64 centroid of each cluster over its full-resolution points (the pick position)."""
+        return np.array([c[:, :3].astype(np.float64).mean(axis=0) for c in self.full_clusters]).reshape(-1, 3)
+
+
+def _follow(owner, new_of_current):
+    """Update owner (input point -> current point, -1 dropped) after a stage mapped current point i to new point
+    new_of_current[i] (-1: dropped)."""
+    alive = owner >= 0
+    owner[alive] = new_of_current[owner[alive]]
+    return owner
+
+
+def _renumber(keep):
+    """Mask -> new index of each kept point, -1 for the dropped ones."""
+    new = np.full(len(keep), -1, dtype=np.int64)
+    new[keep] = np.arange(int(np.count_nonzero(keep)))
+    return new
+
+
+class _Stop(Exception):
+    """Internal: the cloud cannot go further; the message becomes result.reason."""
+
+
+class PerceptionPipeline:
+    """Runs the configured stages with one backend. Thread-compatible: run() keeps no state between calls."""
+
+    def __init__(self, config: Optional[PipelineConfig] = None, backend=None, logger=None):
+        self.config = config or PipelineConfig()
+        self.backend = get_backend(backend or self.config.backend)
+        self.log = logger or logging.getLogger(__name__)
+
+    def run(self, points) -> PipelineResult:
+        result = PipelineResult()
+        started = time.perf_counter()
+        stage = "input"
+        try:
+            cloud, source, owner, full = self._prepare(points)
+            full_source = source  # input index of each finite point (stages replace `source`, never mutate it)
+            for stage in self.config.filter_order:
+                tick = time.perf_counter()
+                cloud, source, new_of_current = getattr(self, "_" + stage)(cloud, source)
+                if new_of_current is not None:
+                    _follow(owner, new_of_current)
+                name = STAGE_NAMES[stage]
+                result.timings[name] = time.perf_counter() - tick
+                result.stages[name] = cloud
+                result.stage_sources[name] = source
+                if len(cloud) == 0:
+                    raise _Stop(f"no points left after {stage}")
+            stage = "plane"
+            self._segment(cloud, source, (owner, full, full_source), result)
+        except _Stop as stop:
+            result.reason = str(stop)
+        except Exception as exc:  # a backend failure must not take the caller (a ROS node) down
+            result.reason = f"{stage} failed: {type(exc).__name__}: {exc}"
+            self.log.warning("perception pipeline: %s", result.reason)
+        result.timings["total"] = time.perf_counter() - started
+        return result
+
+    # --- filter stages: (cloud (n,4) float32, source (n,) int64) -> (cloud, source, new index of each old point
+    #     or None when nothing changed) ---
+
+    def _prepare(self, points):
+        try:
+            cloud = np.asarray(points, dtype=np.float32)
+        except (TypeError, ValueError) as exc:
+            raise _Stop(f"input is not a numeric array: {exc}") from None
+        if cloud.ndim != 2 or cloud.shape[1] not in (3, 4):
+            raise _Stop(f"input must be (N,3) or (N,4) [x, y, z, rgb], got shape {cloud.shape}")
+        if cloud.shape[1] == 3:  # no colour channel: colour unknown
+            cloud = np.hstack([cloud, np.full((len(cloud), 1), np.nan, dtype=np.float32)])
+        if len(cloud) > self.config.max_input_points:
+            raise _Stop(f"cloud of {len(cloud)} points exceeds max_input_points ({self.config.max_input_points})")
+        finite = np.isfinite(cloud[:, :3]).all(axis=1)
+        source = np.flatnonzero(finite)
+        cloud = drop_nan_points(cloud)
+        if len(cloud) == 0:
+            raise _Stop("empty cloud (no finite points)")
+        # owner is indexed by finite point (the rows of `cloud` now), so full-resolution clusters index `cloud`
+        return cloud, source, np.arange(len(cloud), dtype=np.int64), cloud
+
+    def _passthrough(self, cloud, source):
+        keep = np.ones(len(cloud), dtype=bool)
+        for limit in self.config.passthrough:
+            index = np.flatnonzero(keep)
+            keep[index[~self.backend.passthrough_mask(cloud[index], limit.axis, limit.min_m, limit.max_m)]] = False
+            if not keep.any():
+                break
+        return cloud[keep], source[keep], _renumber(keep)
+
+    def _voxel_grid(self, cloud, source):
+        cfg = self.config.voxel_grid
+        if not cfg.enabled:
+            return cloud, source, None
+        voxels = self.backend.voxel_grid(cloud, cfg.leaf_size_m)
+        n_voxels = len(voxels.centroids)
+        counts = np.bincount(voxels.point_voxel, minlength=n_voxels)
+        # one member per voxel (any one: numpy keeps the last write) carries colour and ground truth
+        member = np.empty(n_voxels, dtype=np.int64)
+        member[voxels.point_voxel] = np.arange(len(cloud))
+        keep = counts >= cfg.min_points_per_voxel
+        out = np.empty((int(keep.sum()), 4), dtype=np.float32)
+        out[:, :3] = voxels.centroids[keep]
+        out[:, 3] = cloud[member[keep], 3]
+        return out, source[member[keep]], _renumber(keep)[voxels.point_voxel]
+
+    def _outlier_removal(self, cloud, source):
+        cfg = self.config.outlier_removal
+        if not cfg.enabled:
+            return cloud, source, None
+        keep = self.backend.statistical_outlier_mask(cloud, cfg.mean_k, cfg.std_dev_mul_thresh)
+        return cloud[keep], source[keep], _renumber(keep)
+
+    def _segment(self, cloud, source, trace, result):
+        owner, full, full_source = trace
+        tick = time.perf_counter()
+        plane_cfg = self.config.plane
+        plane, inliers = self.backend.segment_plane(cloud, plane_cfg.distance_threshold_m, plane_cfg.max_iterations)
+        is_table = np.zeros(len(cloud), dtype=bool)
+        if plane is not None and len(inliers) >= plane_cfg.min_inliers:
+            is_table[inliers] = True
+            result.plane = plane
+        else:
+            result.reason = (f"no table plane found ({len(inliers)} inliers, "
+                             f"plane.min_inliers is {plane_cfg.min_inliers}); clustering all points")
+        result.table, result.objects = cloud[is_table], cloud[~is_table]
+        objects_source = source[~is_table]
+        result.stages["table"], result.stages["objects"] = result.table, result.objects
+        result.stage_sources["table"], result.stage_sources["objects"] = source[is_table], objects_source
+        result.timings["plane"] = time.perf_counter() - tick
+
+        tick = time.perf_counter()
+        cfg = self.config.clustering
+        clusters = self.backend.euclidean_clusters(
+            result.objects, cfg.cluster_tolerance_m, cfg.min_cluster_size, cfg.max_cluster_size)
+        result.clusters = [result.objects[idx] for idx in clusters]
+        result.cluster_sources = [objects_source[idx] for idx in clusters]
+        result.stages["cluster"] = np.vstack(result.clusters) if clusters else _EMPTY
+        result.stage_sources["cluster"] = (np.concatenate(result.cluster_sources) if clusters
+                                           else np.empty(0, dtype=np.int64))
+
+        members = _expand_clusters(clusters, np.flatnonzero(~is_table), len(cloud), owner)
+        result.cluster_members = [full_source[m] for m in members]
+        result.full_clusters = [full[m] for m in members]
+        result.timings["clustering"] = time.perf_counter() - tick
+
+
+def _expand_clusters(clusters, object_rows, n_current, owner):
+    """Full resolution: for each cluster (indices into the objects cloud), the finite input points that its
+    points stand for (through the voxel grid's merges), as indices into the finite cloud."""
+    if not clusters:
+        return []
+    cluster_of_point = np.full(n_current, -1, dtype=np.int64)
+    for k, idx in enumerate(clusters):
+        cluster_of_point[object_rows[idx]] = k
+    cluster_of_input = np.full(len(owner), -1, dtype=np.int64)
+    alive = owner >= 0
+    cluster_of_input[alive] = cluster_of_point[owner[alive]]
+    in_cluster = np.flatnonzero(cluster_of_input >= 0)
+    order = in_cluster[np.argsort(cluster_of_input[in_cluster], kind="stable")]
+    bounds = np.searchsorted(cluster_of_input[order], np.arange(1, len(clusters)))
+    return np.split(order, bounds)
