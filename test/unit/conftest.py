@@ -14,6 +14,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+from pr2_perception.evaluation.clusters import score_clusters  # noqa: E402
 from pr2_perception.perception.backends import BackendUnavailable, get_backend  # noqa: E402
 from pr2_perception.perception.classifier import ObjectClassifier  # noqa: E402
 from pr2_perception.perception.features import FeatureConfig, FeatureExtractor  # noqa: E402
@@ -147,32 +148,10 @@ def traced_run():
 
 # --- scoring clusters against ground truth ---
 
-@dataclass
-class ClusterScore:
-    label: int            # majority source label of the cluster's points (objects are 1..K)
-    purity: float         # share of the cluster's points whose source label is `label`
-    size: int
-    centroid: np.ndarray  # the pick centroid: mean xyz (float64) of the cluster's full-resolution points
-    label_counts: dict    # source label -> number of the cluster's points
-
-
-def score_clusters(result, frame):
-    """One ClusterScore per cluster of `result`, scored against `frame.labels` through result.cluster_sources."""
-    scores = []
-    for pts, src, centroid in zip(result.clusters, result.cluster_sources, result.centroids()):
-        assert len(pts) == len(src)
-        labels, counts = np.unique(frame.labels[src], return_counts=True)
-        best = int(np.argmax(counts))
-        scores.append(ClusterScore(
-            label=int(labels[best]), purity=float(counts[best]) / len(src), size=len(src),
-            centroid=centroid,
-            label_counts=dict(zip(labels.tolist(), counts.tolist()))))
-    return scores
-
-
 @pytest.fixture(scope="session")
 def scorer():
-    return score_clusters
+    """scorer(result, frame) -> the evaluation's ClusterScore of each cluster, against frame.labels."""
+    return lambda result, frame: score_clusters(result, frame.labels, len(frame.objects)).clusters
 
 
 # --- classifier data shared by test_classifier and test_model_file ---

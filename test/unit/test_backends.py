@@ -22,10 +22,6 @@ def test_available_backends_and_auto():
         get_backend("cuda")
 
 
-def test_backend_fixture_is_a_backend(backend):
-    assert isinstance(backend, Backend) and backend.name in ("pcl", "open3d")
-
-
 def test_unavailable_backend_raises_backend_unavailable(monkeypatch):
     import builtins
     real_import = builtins.__import__

@@ -195,15 +195,16 @@ def test_xyz_only_cloud_works(pipeline, default_frame, scorer):
     np.testing.assert_array_equal(unpack_rgb(result.clusters[0][:, 3]), 0)  # unknown colour reads as black
 
 
-def test_cloud_without_a_plane(pipeline):
+def test_cloud_without_a_plane_is_clustered_whole(pipeline):
+    """One ball and no table: RANSAC's best plane (a band across the ball, ~60 voxels) is under min_inliers, so
+    the result says so and clusters every point: the ball comes back as one cluster."""
     rng = np.random.default_rng(10)
-    cube = np.column_stack([rng.uniform(0.3, 0.9, 20_000), rng.uniform(-0.4, 0.4, 20_000),
-                            rng.uniform(0.65, 1.05, 20_000)])
-    result = pipeline.run(cube)
-    assert isinstance(result, PipelineResult)
-    assert result.reason is not None or result.clusters
-    if result.reason:
-        assert "failed" not in result.reason, result.reason  # a stated reason, not a caught exception
+    directions = rng.normal(size=(20_000, 3))
+    ball = np.array([0.6, 0.0, 0.8]) + 0.05 * directions / np.linalg.norm(directions, axis=1, keepdims=True)
+    result = pipeline.run(ball)
+    assert result.reason.startswith("no table plane found"), result.reason
+    assert result.plane is None and len(result.table) == 0
+    assert len(result.clusters) == 1 and len(result.clusters[0]) == len(result.stages["downsampled"])
 
 
 @pytest.fixture(scope="module")

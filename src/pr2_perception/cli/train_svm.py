@@ -13,8 +13,12 @@ from ..perception.classifier import DEFAULT_C, DEFAULT_GAMMA, DEFAULT_KERNEL, KE
 from ..perception.config import ConfigError
 from ..perception.model_file import save_model
 from ..resources import results_dir
-from ..training.fit import (DEFAULT_MODEL_NAME, SEARCH_DEFAULTS, confusion_paths, parse_gamma, plot_confusion,
-                            search, valid_rows)
+from ..training.fit import (DEFAULT_MODEL_NAME, SearchGrid, confusion_paths, parse_gamma, plot_confusion, search,
+                            valid_rows)
+
+# --search-* defaults, as the comma-separated text the options take
+SEARCH_DEFAULTS = {"kernels": "linear,rbf,sigmoid", "C": "0.1,1,10,100", "gamma": "scale,0.001",
+                   "color_bins": "32,64", "normal_bins": "16,32", "shape": "on,off"}
 from ..training.training_set import DEFAULT_TRAINING_SET_NAME, TrainingSet
 from ..validation import InputError
 from .options import add_feature_options, feature_config_from_args
@@ -66,7 +70,9 @@ def _train(args):
     kernel, C, gamma = args.kernel, args.C, parse_gamma(args.gamma)
     if args.search:
         print(f"search: {args.folds}-fold CV over features and SVM settings")
-        ranked = search(training_set, config, args, args.folds, args.cv_seed, backend)
+        grid = SearchGrid.from_strings(**{name: getattr(args, f"search_{name}") for name in SEARCH_DEFAULTS})
+        ranked = search(training_set, config, grid, (args.kernel, args.C, parse_gamma(args.gamma)), args.folds,
+                        args.cv_seed, backend)
         print(f"\n{'rank':>4}  {'accuracy':>15}  {'kernel':<8}{'C':>7}  {'gamma':<7}{'colour':>7}{'normal':>7}"
               f"{'shape':>6}")
         for rank, c in enumerate(ranked[:10], 1):

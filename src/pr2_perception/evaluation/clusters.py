@@ -11,7 +11,8 @@ class ClusterScore:
     size: int
     label: int          # majority ground-truth label of the cluster's points (<= 0: not an object)
     purity: float       # share of the cluster's points that carry that label
-    centroid: np.ndarray
+    centroid: np.ndarray  # the pick centroid: mean of the cluster's full-resolution points (float64)
+    label_counts: dict  # ground-truth label -> number of the cluster's points
 
 
 @dataclass
@@ -32,11 +33,11 @@ def score_clusters(result, labels, n_objects) -> SegmentationScore:
     """labels: (N,) ground truth of the points given to run(); objects are labelled 1..n_objects."""
     labels = np.asarray(labels)
     scores = []
-    for cluster, source in zip(result.clusters, result.cluster_sources):
+    for source, centroid in zip(result.cluster_sources, result.centroids()):
         values, counts = np.unique(labels[source], return_counts=True)
         best = int(np.argmax(counts))
-        scores.append(ClusterScore(len(source), int(values[best]), float(counts[best] / len(source)),
-                                   cluster[:, :3].astype(np.float64).mean(axis=0)))
+        scores.append(ClusterScore(len(source), int(values[best]), float(counts[best] / len(source)), centroid,
+                                   dict(zip(values.tolist(), counts.tolist()))))
     majority = [s.label for s in scores]
     objects = range(1, n_objects + 1)
     return SegmentationScore(

@@ -23,8 +23,6 @@ from ..atomic import atomic_write
 from ..perception.config import ConfigError
 
 DEFAULT_MODEL_NAME = "model.npz"
-SEARCH_DEFAULTS = {"kernels": "linear,rbf,sigmoid", "C": "0.1,1,10,100", "gamma": "scale,0.001",
-                   "color_bins": "32,64", "normal_bins": "16,32", "shape": "on,off"}
 
 
 @dataclass
@@ -60,11 +58,11 @@ def parse_gamma(text):
 def _list(text, convert, what):
     items = [t.strip() for t in str(text).split(",") if t.strip()]
     if not items:
-        raise ConfigError(f"--search-{what}: empty list")
+        raise ConfigError(f"search {what}: empty list")
     try:
         return [convert(t) for t in items]
     except ValueError as exc:
-        raise ConfigError(f"--search-{what}: {exc}") from None
+        raise ConfigError(f"search {what}: {exc}") from None
 
 
 def _on_off(text):
@@ -80,29 +78,43 @@ def valid_rows(training_set):
     return np.isfinite(training_set.features).all(axis=1)
 
 
-def search(training_set, base_config, args, folds, seed, backend="auto", log=print):
-    """Grid over feature variants x SVM settings; Candidates best first (ties keep grid order, which starts at the
-    current settings). Scores come from a plain scaler + SVC (no probability calibration: same predictions,
-    5x faster)."""
+@dataclass(frozen=True)
+class SearchGrid:
+    """The values --search tries: features (recomputed from the stored clusters) x SVM settings."""
+    kernels: tuple = ("linear", "rbf", "sigmoid")
+    C: tuple = (0.1, 1.0, 10.0, 100.0)
+    gamma: tuple = ("scale", 0.001)
+    color_bins: tuple = (32, 64)
+    normal_bins: tuple = (16, 32)
+    shape: tuple = (True, False)
+
+    @classmethod
+    def from_strings(cls, **texts):
+        """From comma-separated option values (train_svm.py --search-*), e.g. kernels="linear,rbf"."""
+        convert = {"kernels": str, "C": float, "gamma": parse_gamma, "color_bins": int, "normal_bins": int,
+                   "shape": _on_off}
+        return cls(**{name: tuple(_list(text, convert[name], name.replace("_", "-"))) for name, text in texts.items()})
+
+
+def search(training_set, base_config, grid: SearchGrid, current=("linear", 1.0, "scale"), folds=5, seed=0,
+           backend="auto", log=print):
+    """Every grid point scored by k-fold CV; Candidates best first (by mean, then the smaller spread; ties keep grid
+    order, which starts at the current features and `current` (kernel, C, gamma)). Scores come from a plain scaler
+    + SVC (no probability calibration: same predictions, 5x faster)."""
     from sklearn.model_selection import StratifiedKFold, cross_val_score
     from sklearn.pipeline import Pipeline
     from sklearn.preprocessing import StandardScaler
     from sklearn.svm import SVC
 
-    color = _list(args.search_color_bins, int, "color-bins")
-    normal = _list(args.search_normal_bins, int, "normal-bins")
-    shape = _list(args.search_shape, _on_off, "shape")
-    kernels = _list(args.search_kernels, str, "kernels")
-    cs = _list(args.search_C, float, "C")
-    gammas = _list(args.search_gamma, parse_gamma, "gamma")
+    kernel0, c0, gamma0 = current
     # the current settings first, so a tie keeps them
-    color.sort(key=lambda v: v != base_config.color_bins)
-    normal.sort(key=lambda v: v != base_config.normal_bins)
-    shape.sort(key=lambda v: v != base_config.include_shape)
-    svms = [(k, c, g if k != "linear" else "scale") for k in kernels for c in cs
-            for g in (gammas if k != "linear" else ["scale"])]
-    svms.sort(key=lambda svm: (svm[1] != args.C, svm[2] != parse_gamma(args.gamma)))  # stable: kernel order kept
-    svms.sort(key=lambda svm: svm[0] != args.kernel)
+    color = sorted(grid.color_bins, key=lambda v: v != base_config.color_bins)
+    normal = sorted(grid.normal_bins, key=lambda v: v != base_config.normal_bins)
+    shape = sorted(grid.shape, key=lambda v: v != base_config.include_shape)
+    svms = [(k, c, g if k != "linear" else "scale") for k in grid.kernels for c in grid.C
+            for g in (grid.gamma if k != "linear" else ["scale"])]
+    svms.sort(key=lambda svm: (svm[1] != c0, svm[2] != gamma0))  # stable: kernel order kept
+    svms.sort(key=lambda svm: svm[0] != kernel0)
     svms = list(dict.fromkeys(svms))
     cv = StratifiedKFold(n_splits=folds, shuffle=True, random_state=seed)
     candidates = []
