@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pr2_perception.perception.cloud import unpack_rgb
-from pr2_perception.perception.config import PipelineConfig
+from pr2_perception.perception.config import PipelineConfig, VoxelGridConfig
 from pr2_perception.perception.pipeline import PerceptionPipeline, PipelineResult
 from pr2_perception.sim.synthetic import NOISE, TABLE_TOP_Z, object_surface_centroid
 
@@ -246,10 +246,11 @@ def test_backend_failure_becomes_reason(default_frame, default_config, backend, 
     def boom(*args, **kwargs):
         raise RuntimeError("simulated library crash")
 
-    monkeypatch.setattr(pipeline.backend, "euclidean_clusters", boom)
+    monkeypatch.setattr(pipeline.backend, "segment_plane", boom)
     result = pipeline.run(default_frame.points)
-    assert result.reason and "RuntimeError" in result.reason and "simulated library crash" in result.reason
-    assert result.plane is not None  # what succeeded before the failure is kept
+    assert result.reason == "plane failed: RuntimeError: simulated library crash"
+    assert len(result.stages["downsampled"]) > 1000  # what succeeded before the failure is kept
+    assert result.plane is None and result.clusters == []
 
 
 def test_run_is_deterministic(default_frame, default_config, backend):
@@ -259,3 +260,24 @@ def test_run_is_deterministic(default_frame, default_config, backend):
     for x, y in zip(a.cluster_sources, b.cluster_sources):
         np.testing.assert_array_equal(x, y)
     np.testing.assert_array_equal(a.plane, b.plane)
+
+
+@pytest.mark.parametrize("first", [True, False], ids=["crop-first", "crop-later"])
+def test_passthrough_limits_are_inclusive_and_drop_nan(first):
+    """The crop keeps min <= v <= max on each limit's axis (float32 edges exactly), drops non-finite points, and
+    gives the same points whether it runs first on the columns or later on the cloud."""
+    rng = np.random.default_rng(1)
+    pts = rng.uniform([0.3, -0.6, 0.5], [0.9, 0.6, 1.2], size=(5000, 3)).astype(np.float32)
+    edges = [np.nextafter(np.float32(0.6), np.float32(0)), np.float32(0.6), np.float32(1.1),
+             np.nextafter(np.float32(1.1), np.float32(2))]
+    pts[:4, 2] = edges
+    pts[:4, 1] = 0.0
+    pts[4] = [np.nan, 0.0, 0.8]
+    order = ["passthrough", "voxel_grid"] if first else ["voxel_grid", "passthrough"]
+    config = PipelineConfig(filter_order=order, voxel_grid=VoxelGridConfig(enabled=False))
+    result = PerceptionPipeline(config, backend="auto").run(pts)
+    kept = result.stage_sources["passthrough"]
+    expected = np.flatnonzero(np.isfinite(pts).all(axis=1) & (pts[:, 2] >= np.float32(0.6))
+                              & (pts[:, 2] <= np.float32(1.1)) & (pts[:, 1] >= -0.5) & (pts[:, 1] <= 0.5))
+    np.testing.assert_array_equal(np.sort(kept), expected)
+    assert {1, 2} <= set(kept.tolist()) and not {0, 3, 4} & set(kept.tolist())

@@ -5,6 +5,8 @@ one works, and building a message imports sensor_msgs lazily. Colour is PCL's pa
 0x00RRGGBB stored in a float32. A cloud without colour gets NaN in the rgb column ("colour unknown").
 """
 import sys
+from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -15,7 +17,7 @@ _FIELD_DTYPES = {
     1: np.int8, 2: np.uint8, 3: np.int16, 4: np.uint16,
     5: np.int32, 6: np.uint32, 7: np.float32, 8: np.float64,
 }
-_FLOAT32 = 7
+_UINT32, _FLOAT32, _FLOAT64 = 6, 7, 8
 COLOR_FIELDS = ("rgb", "rgba")
 
 
@@ -75,55 +77,148 @@ def drop_nan_points(points):
     return points if keep.all() else points[keep]
 
 
-def _structured_dtype(msg):
-    names, formats, offsets = [], [], []
-    for field in msg.fields:
-        if field.datatype not in _FIELD_DTYPES:
-            raise CloudFormatError(f"field {field.name!r} has unknown datatype {field.datatype}")
-        base = np.dtype(_FIELD_DTYPES[field.datatype]).newbyteorder(">" if msg.is_bigendian else "<")
-        count = getattr(field, "count", 1) or 1
-        names.append(field.name)
-        formats.append(base if count == 1 else (base, (count,)))
-        offsets.append(field.offset)
-    try:
-        return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": msg.point_step})
-    except ValueError as exc:  # a field past point_step, a repeated field name: a layout we cannot read
-        raise CloudFormatError(f"cloud fields {names} do not fit a {msg.point_step}-byte point: {exc}") from None
+@dataclass
+class PointColumns:
+    """x, y, z (float32) and packed rgb (float32 bits, or None: colour unknown) of N points, as separate arrays that
+    may be strided views of a message buffer: nothing is copied until rows() gathers the points asked for."""
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    rgb: Optional[np.ndarray] = None
+
+    def __len__(self):
+        return len(self.x)
+
+    def axis(self, name):
+        return {"x": self.x, "y": self.y, "z": self.z}[name]
+
+    def finite(self):
+        """(N,) bool: x, y and z finite."""
+        return np.isfinite(self.x) & np.isfinite(self.y) & np.isfinite(self.z)
+
+    def rows(self, index=None):
+        """(M,4) float32 [x, y, z, rgb] of the points at `index` (all when None); NaN rgb when colour is unknown."""
+        n = len(self) if index is None else len(index)
+        out = np.empty((n, 4), dtype=np.float32)
+        for k, column in enumerate((self.x, self.y, self.z, self.rgb)):
+            if column is None:
+                out[:, k] = np.nan
+            else:
+                out[:, k] = column if index is None else column[index]
+        return out
+
+    @classmethod
+    def of_array(cls, points):
+        """Columns of an (N,3) or (N,4) array (views, no copy)."""
+        points = np.asarray(points)
+        return cls(points[:, 0], points[:, 1], points[:, 2], points[:, 3] if points.shape[1] > 3 else None)
 
 
-def cloud_msg_to_array(msg, remove_nans=True):
-    """sensor_msgs/PointCloud2 -> (N,4) float32 [x, y, z, rgb] without a per-point loop.
+# the most coordinates a sensor in a room reports: readings beyond it are a wrong byte order or a wrong layout
+PLAUSIBLE_RANGE_M = 1.0e3
 
-    Raises CloudFormatError when x, y, z are missing or the buffer does not match the declared layout.
-    """
+
+def _field_dtype(field, msg):
+    if field.datatype not in _FIELD_DTYPES:
+        raise CloudFormatError(f"field {field.name!r} has unknown datatype {field.datatype}")
+    return np.dtype(_FIELD_DTYPES[field.datatype]).newbyteorder(">" if msg.is_bigendian else "<")
+
+
+def _checked_layout(msg):
+    """The fields of the message checked against what it claims; the structured dtype and field table."""
     names = [f.name for f in msg.fields]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise CloudFormatError(f"field {repeated[0]!r} is declared twice (fields: {names})")
     missing = [axis for axis in "xyz" if axis not in names]
     if missing:
         raise CloudFormatError(f"cloud has no {'/'.join(missing)} field (fields: {names})")
+    if not isinstance(msg.point_step, int) or msg.point_step <= 0:
+        raise CloudFormatError(f"point_step = {msg.point_step!r}: must be > 0")
+    fields = {}
+    for field in msg.fields:
+        dtype = _field_dtype(field, msg)
+        count = field.count
+        if field.name in ("x", "y", "z") + COLOR_FIELDS:
+            if count != 1:
+                raise CloudFormatError(f"field {field.name!r} has count {count}: x, y, z and rgb must be one value "
+                                       "per point")
+        elif count < 1:
+            count = 1   # some drivers leave count 0 on fields we never read
+        if field.offset < 0 or field.offset + dtype.itemsize * count > msg.point_step:
+            raise CloudFormatError(f"field {field.name!r} (offset {field.offset}, {count} x {dtype.itemsize} bytes) "
+                                   f"does not fit a {msg.point_step}-byte point")
+        fields[field.name] = (field, dtype, count)
+    for axis in "xyz":
+        if fields[axis][0].datatype not in (_FLOAT32, _FLOAT64):
+            raise CloudFormatError(f"field {axis!r} has datatype {fields[axis][0].datatype}: x, y, z must be "
+                                   "FLOAT32 (7) or FLOAT64 (8) metres")
+    read = [n for n in ("x", "y", "z") + COLOR_FIELDS if n in fields]
+    spans = sorted((fields[n][0].offset, fields[n][0].offset + fields[n][1].itemsize, n) for n in read)
+    for (a0, a1, a), (b0, _, b) in zip(spans, spans[1:]):
+        if b0 < a1:
+            raise CloudFormatError(f"fields {a!r} and {b!r} overlap (offsets {a0} and {b0})")
+    dtype = np.dtype({"names": read, "formats": [fields[n][1] for n in read],
+                      "offsets": [fields[n][0].offset for n in read], "itemsize": msg.point_step})
+    return dtype, fields
+
+
+def cloud_msg_columns(msg) -> PointColumns:
+    """sensor_msgs/PointCloud2 -> PointColumns, without a per-point loop and, for a dense little-endian float32
+    cloud, without a copy (views of the message buffer).
+
+    Every field is checked against what the message claims (datatypes, counts, offsets inside point_step, no
+    overlaps, buffer size, byte order); what cannot be read exactly raises CloudFormatError, never a guess. rgb
+    (or rgba) is read as PCL packs it, FLOAT32 or UINT32 bits 0x00RRGGBB; a colour field of any other type is
+    refused (a colour read wrongly would give a confident wrong label). No colour field: rgb None (unknown).
+    """
+    dtype, fields = _checked_layout(msg)
     n = msg.width * msg.height
-    if msg.point_step <= 0 or msg.row_step < msg.width * msg.point_step or len(msg.data) < msg.row_step * msg.height:
+    if msg.row_step < msg.width * msg.point_step or len(msg.data) < msg.row_step * msg.height:
         raise CloudFormatError(
             f"cloud buffer of {len(msg.data)} bytes does not hold {msg.height}x{msg.width} points "
             f"of {msg.point_step} bytes (row_step {msg.row_step})")
-    dtype = _structured_dtype(msg)
-    buf = np.frombuffer(msg.data, dtype=np.uint8, count=msg.row_step * msg.height).reshape(msg.height, msg.row_step)
-    # rows may be padded past width*point_step: cut each row, then reinterpret as structured points
-    rows = np.ascontiguousarray(buf[:, :msg.width * msg.point_step])
-    structured = rows.view(dtype).reshape(n)
-    points = np.empty((n, 4), dtype=np.float32)
-    for i, axis in enumerate("xyz"):
-        points[:, i] = structured[axis]
-    color = next((c for c in COLOR_FIELDS if c in names), None)
-    if color is None:
-        points[:, 3] = np.nan
-    else:
-        field = msg.fields[names.index(color)]
-        raw = structured[color]
-        if field.datatype == _FLOAT32:
-            points[:, 3] = raw.astype(np.float32)
-        else:  # rgb stored as uint32: same bits, reinterpret
-            points[:, 3] = raw.astype(np.uint32).view(np.float32)
-    return drop_nan_points(points) if remove_nans else points
+    if msg.row_step == msg.width * msg.point_step:
+        structured = np.frombuffer(msg.data, dtype=dtype, count=n)
+    else:  # rows padded past width*point_step: cut each row, then reinterpret as structured points
+        buf = np.frombuffer(msg.data, dtype=np.uint8, count=msg.row_step * msg.height).reshape(msg.height, -1)
+        structured = np.ascontiguousarray(buf[:, :msg.width * msg.point_step]).view(dtype).reshape(n)
+    with np.errstate(all="ignore"):
+        xyz = [_as_float32(structured[axis]) for axis in "xyz"]
+        # about a thousand points, evenly spread, are enough to tell a wrong byte order or layout
+        sample = np.abs(np.stack([a[:: max(1, n // 1000)] for a in xyz]))
+        sample = sample[:, np.isfinite(sample).all(axis=0)]
+        if sample.size and np.median(sample) > PLAUSIBLE_RANGE_M:
+            raise CloudFormatError(
+                f"coordinates are {np.median(sample):.3g} m and more: not a sensor's cloud as declared "
+                f"(is_bigendian = {bool(msg.is_bigendian)}, fields "
+                f"{[(f.name, f.offset, f.datatype) for f in msg.fields]})")
+    rgb = None
+    colour = next((c for c in COLOR_FIELDS if c in fields), None)
+    if colour is not None:
+        datatype = fields[colour][0].datatype
+        if datatype == _FLOAT32:
+            rgb = _as_float32(structured[colour])
+        elif datatype == _UINT32:  # the same bits, reinterpreted
+            rgb = np.ascontiguousarray(structured[colour], dtype=np.uint32).view(np.float32)
+        else:
+            raise CloudFormatError(f"field {colour!r} has datatype {datatype}: colour must be packed 0x00RRGGBB "
+                                   f"in FLOAT32 (7) or UINT32 (6)")
+    return PointColumns(*xyz, rgb)
+
+
+def _as_float32(column):
+    """A float32 view when the column already is native float32, else a converted copy."""
+    return column if column.dtype == np.float32 else column.astype(np.float32)
+
+
+def cloud_msg_to_array(msg, remove_nans=True):
+    """sensor_msgs/PointCloud2 -> (N,4) float32 [x, y, z, rgb] (see cloud_msg_columns; CloudFormatError)."""
+    columns = cloud_msg_columns(msg)
+    if not remove_nans:
+        return columns.rows()
+    finite = columns.finite()
+    return columns.rows() if finite.all() else columns.rows(np.flatnonzero(finite))
 
 
 def array_to_cloud_msg(points, frame_id="world", stamp=None):

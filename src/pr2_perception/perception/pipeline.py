@@ -15,8 +15,10 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from .backends import get_backend
-from .cloud import drop_nan_points
+from .cloud import PointColumns
+from .clustering import euclidean_clusters
 from .config import PipelineConfig
+from .voxels import voxel_grid
 
 # stage name in result.stages/timings for each filter (the seed's topic names without "pcl_")
 STAGE_NAMES = {"outlier_removal": "noise_filtered", "voxel_grid": "downsampled", "passthrough": "passthrough"}
@@ -74,23 +76,30 @@ class PerceptionPipeline:
         self.log = logger or logging.getLogger(__name__)
 
     def run(self, points) -> PipelineResult:
+        """points: (N,4) [x, y, z, rgb] or (N,3) array, or PointColumns (views of a message: see cloud.py)."""
         result = PipelineResult()
         started = time.perf_counter()
         stage = "input"
         try:
-            cloud, source, owner, full = self._prepare(points)
-            full_source = source  # input index of each finite point (stages replace `source`, never mutate it)
-            for stage in self.config.filter_order:
+            columns = self._columns(points)
+            order = list(self.config.filter_order)
+            tick = time.perf_counter()
+            crop = self.config.passthrough if order[:1] == ["passthrough"] else ()
+            source = self._crop(columns, crop)  # the crop first, on the columns: only what it keeps is copied
+            if not len(source) and not (crop and columns.finite().any()):
+                raise _Stop("empty cloud (no finite points)")
+            cloud = columns.rows(source)       # source: input index of each kept point (stages replace, never mutate)
+            # owner: which current point each kept input point is represented by; full resolution = `cloud` here
+            owner, full, full_source = np.arange(len(cloud), dtype=np.int64), cloud, source
+            if order[:1] == ["passthrough"]:
+                self._record(result, "passthrough", cloud, source, tick)
+                order = order[1:]
+            for stage in order:
                 tick = time.perf_counter()
                 cloud, source, new_of_current = getattr(self, "_" + stage)(cloud, source)
                 if new_of_current is not None:
                     _follow(owner, new_of_current)
-                name = STAGE_NAMES[stage]
-                result.timings[name] = time.perf_counter() - tick
-                result.stages[name] = cloud
-                result.stage_sources[name] = source
-                if len(cloud) == 0:
-                    raise _Stop(f"no points left after {stage}")
+                self._record(result, stage, cloud, source, tick)
             stage = "plane"
             self._segment(cloud, source, (owner, full, full_source), result)
         except _Stop as stop:
@@ -101,42 +110,58 @@ class PerceptionPipeline:
         result.timings["total"] = time.perf_counter() - started
         return result
 
+    @staticmethod
+    def _record(result, stage, cloud, source, tick):
+        name = STAGE_NAMES[stage]
+        result.timings[name] = time.perf_counter() - tick
+        result.stages[name] = cloud
+        result.stage_sources[name] = source
+        if len(cloud) == 0:
+            raise _Stop(f"no points left after {stage}")
+
+    def _columns(self, points):
+        if not isinstance(points, PointColumns):
+            try:
+                points = np.asarray(points, dtype=np.float32)
+            except (TypeError, ValueError) as exc:
+                raise _Stop(f"input is not a numeric array: {exc}") from None
+            if points.ndim != 2 or points.shape[1] not in (3, 4):
+                raise _Stop(f"input must be (N,3) or (N,4) [x, y, z, rgb], got shape {points.shape}")
+            points = PointColumns.of_array(points)  # (N,3): no colour channel, colour unknown
+        if len(points) > self.config.max_input_points:
+            raise _Stop(f"cloud of {len(points)} points exceeds max_input_points ({self.config.max_input_points})")
+        return points
+
+    @staticmethod
+    def _crop(columns, limits):
+        """Indices of the finite points within every limit. Each limit is tested only on the points the previous
+        ones kept (a message's columns are strided views: a comparison over all of them costs 15x a contiguous
+        one, measured), and NaN fails every comparison, so finiteness is checked only on what is left."""
+        index = None
+        for limit in limits:
+            values = columns.axis(limit.axis)
+            if index is not None:
+                values = values[index]
+            inside = (values >= limit.min_m) & (values <= limit.max_m)
+            index = np.flatnonzero(inside) if index is None else index[inside]
+        if index is None:
+            return np.flatnonzero(columns.finite())
+        finite = np.isfinite(columns.x[index]) & np.isfinite(columns.y[index]) & np.isfinite(columns.z[index])
+        return index if finite.all() else index[finite]
+
     # --- filter stages: (cloud (n,4) float32, source (n,) int64) -> (cloud, source, new index of each old point
     #     or None when nothing changed) ---
 
-    def _prepare(self, points):
-        try:
-            cloud = np.asarray(points, dtype=np.float32)
-        except (TypeError, ValueError) as exc:
-            raise _Stop(f"input is not a numeric array: {exc}") from None
-        if cloud.ndim != 2 or cloud.shape[1] not in (3, 4):
-            raise _Stop(f"input must be (N,3) or (N,4) [x, y, z, rgb], got shape {cloud.shape}")
-        if cloud.shape[1] == 3:  # no colour channel: colour unknown
-            cloud = np.hstack([cloud, np.full((len(cloud), 1), np.nan, dtype=np.float32)])
-        if len(cloud) > self.config.max_input_points:
-            raise _Stop(f"cloud of {len(cloud)} points exceeds max_input_points ({self.config.max_input_points})")
-        finite = np.isfinite(cloud[:, :3]).all(axis=1)
-        source = np.flatnonzero(finite)
-        cloud = drop_nan_points(cloud)
-        if len(cloud) == 0:
-            raise _Stop("empty cloud (no finite points)")
-        # owner is indexed by finite point (the rows of `cloud` now), so full-resolution clusters index `cloud`
-        return cloud, source, np.arange(len(cloud), dtype=np.int64), cloud
-
     def _passthrough(self, cloud, source):
-        keep = np.ones(len(cloud), dtype=bool)
-        for limit in self.config.passthrough:
-            index = np.flatnonzero(keep)
-            keep[index[~self.backend.passthrough_mask(cloud[index], limit.axis, limit.min_m, limit.max_m)]] = False
-            if not keep.any():
-                break
+        keep = np.zeros(len(cloud), dtype=bool)
+        keep[self._crop(PointColumns.of_array(cloud), self.config.passthrough)] = True
         return cloud[keep], source[keep], _renumber(keep)
 
     def _voxel_grid(self, cloud, source):
         cfg = self.config.voxel_grid
         if not cfg.enabled:
             return cloud, source, None
-        voxels = self.backend.voxel_grid(cloud, cfg.leaf_size_m)
+        voxels = voxel_grid(cloud, cfg.leaf_size_m)
         n_voxels = len(voxels.centroids)
         counts = np.bincount(voxels.point_voxel, minlength=n_voxels)
         # one member per voxel (any one: numpy keeps the last write) carries colour and ground truth
@@ -175,7 +200,7 @@ class PerceptionPipeline:
 
         tick = time.perf_counter()
         cfg = self.config.clustering
-        clusters = self.backend.euclidean_clusters(
+        clusters = euclidean_clusters(
             result.objects, cfg.cluster_tolerance_m, cfg.min_cluster_size, cfg.max_cluster_size)
         result.clusters = [result.objects[idx] for idx in clusters]
         result.cluster_sources = [objects_source[idx] for idx in clusters]
@@ -197,10 +222,7 @@ def _expand_clusters(clusters, object_rows, n_current, owner):
     cluster_of_point = np.full(n_current, -1, dtype=np.int64)
     for k, idx in enumerate(clusters):
         cluster_of_point[object_rows[idx]] = k
-    cluster_of_input = np.full(len(owner), -1, dtype=np.int64)
-    alive = owner >= 0
-    cluster_of_input[alive] = cluster_of_point[owner[alive]]
-    in_cluster = np.flatnonzero(cluster_of_input >= 0)
-    order = in_cluster[np.argsort(cluster_of_input[in_cluster], kind="stable")]
-    bounds = np.searchsorted(cluster_of_input[order], np.arange(1, len(clusters)))
-    return np.split(order, bounds)
+    alive = np.flatnonzero(owner >= 0)
+    cluster_of_input = cluster_of_point[owner[alive]]
+    # a comparison per cluster over contiguous ints is cheaper than sorting the members by cluster
+    return [alive[cluster_of_input == k] for k in range(len(clusters))]

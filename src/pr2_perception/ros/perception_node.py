@@ -24,7 +24,8 @@ from ..manipulation.pick_list import PickListError, parse_dropboxes, parse_pick_
 from ..manipulation.pick_place import Detection, checked_scene_num, output_filename, plan_pick_place, send_to_yaml
 from ..manipulation.stabilizer import ResultStabilizer
 from ..perception.classifier import ClassifierError
-from ..perception.cloud import CloudFormatError, array_to_cloud_msg, cloud_msg_to_array, make_points
+from ..perception.cloud import (CloudFormatError, array_to_cloud_msg, cloud_msg_columns, cloud_msg_to_array,
+                               make_points)
 from ..perception.config import BACKENDS, ConfigError, PipelineConfig
 from ..perception.model_file import load_model
 from ..perception.pipeline import PerceptionPipeline
@@ -110,8 +111,7 @@ class _Latest:
 
 class PerceptionNode:
     def __init__(self, config: PerceptionNodeConfig):
-        from ..msg import DetectedObject, DetectedObjectsArray
-        self._msg_types = (DetectedObject, DetectedObjectsArray)
+        from ..msg import DetectedObjectsArray
         self.config = config
         classifier = load_model(config.model_path)  # ModelFileError: fatal in main()
         pipeline = PerceptionPipeline(config.pipeline, backend=config.backend, logger=_RosLogger())
@@ -174,7 +174,7 @@ class PerceptionNode:
                                          f"{self.config.frame_id!r}; skipped")
             return None
         try:
-            points = cloud_msg_to_array(msg)
+            points = cloud_msg_columns(msg)   # views of the message buffer: the crop copies only what it keeps
         except CloudFormatError as exc:
             rospy.logwarn_throttle(warn, f"perception_node: unreadable cloud skipped: {exc}")
             return None
@@ -202,20 +202,7 @@ class PerceptionNode:
             coloured = make_points(np.vstack(result.clusters)[:, :3], colours)
             self.stage_pubs["cluster"].publish(array_to_cloud_msg(coloured, frame, stamp))
 
-        DetectedObject, DetectedObjectsArray = self._msg_types
-        markers = MarkerArray(markers=[Marker(action=Marker.DELETEALL)])  # stale labels go
-        detected = DetectedObjectsArray()
-        for i, obj in enumerate(recognition.objects):
-            top = obj.full_cluster[:, :3].max(axis=0)
-            marker = Marker(type=Marker.TEXT_VIEW_FACING, action=Marker.ADD, id=i, text=obj.label, ns="labels")
-            marker.header.frame_id, marker.header.stamp = frame, stamp
-            marker.pose.position = Point(obj.centroid[0], obj.centroid[1], float(top[2]) + 0.1)
-            marker.pose.orientation.w = 1.0
-            marker.scale.z = 0.05
-            marker.color.r = marker.color.g = marker.color.b = marker.color.a = 1.0
-            markers.markers.append(marker)
-            detected.objects.append(DetectedObject(label=obj.label,
-                                                   cloud=array_to_cloud_msg(obj.full_cluster, frame, stamp)))
+        markers, detected = result_messages(recognition, frame, stamp)
         self.marker_pub.publish(markers)
         self.detected_pub.publish(detected)
         rospy.loginfo_throttle(self.config.warn_period_s, "perception_node: detected %d objects: %s (%.0f ms)",
@@ -332,6 +319,25 @@ class PerceptionNode:
                 rospy.loginfo("perception_node: pick_place_routine %s -> %s", req.object_name, resp.success)
             except rospy.ServiceException as exc:
                 rospy.logerr(f"perception_node: pick_place_routine {req.object_name} failed: {exc}")
+
+
+def result_messages(recognition, frame, stamp):
+    """(MarkerArray of labels, DetectedObjectsArray) of one recognition: what each cloud's callback publishes."""
+    from ..msg import DetectedObject, DetectedObjectsArray
+    markers = MarkerArray(markers=[Marker(action=Marker.DELETEALL)])  # stale labels go
+    detected = DetectedObjectsArray()
+    for i, obj in enumerate(recognition.objects):
+        top = obj.full_cluster[:, 2].max()
+        marker = Marker(type=Marker.TEXT_VIEW_FACING, action=Marker.ADD, id=i, text=obj.label, ns="labels")
+        marker.header.frame_id, marker.header.stamp = frame, stamp
+        marker.pose.position = Point(obj.centroid[0], obj.centroid[1], float(top) + 0.1)
+        marker.pose.orientation.w = 1.0
+        marker.scale.z = 0.05
+        marker.color.r = marker.color.g = marker.color.b = marker.color.a = 1.0
+        markers.markers.append(marker)
+        detected.objects.append(DetectedObject(label=obj.label,
+                                               cloud=array_to_cloud_msg(obj.full_cluster, frame, stamp)))
+    return markers, detected
 
 
 def _required_param(name):

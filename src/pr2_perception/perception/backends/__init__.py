@@ -1,7 +1,7 @@
 """Backend selection: "pcl" (python-pcl), "open3d", or "auto" (python-pcl when importable, else Open3D)."""
 import importlib
 
-from .base import Backend, VoxelGridResult
+from .base import Backend
 
 _MODULES = {"pcl": (f"{__name__}.pcl_backend", "PclBackend"),
             "open3d": (f"{__name__}.open3d_backend", "Open3dBackend")}
@@ -43,4 +43,4 @@ def available_backends():
     return names
 
 
-__all__ = ["Backend", "VoxelGridResult", "BackendUnavailable", "get_backend", "available_backends"]
+__all__ = ["Backend", "BackendUnavailable", "get_backend", "available_backends"]

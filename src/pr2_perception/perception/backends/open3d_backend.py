@@ -6,8 +6,7 @@ tolerance graph, exactly PCL's EuclideanClusterExtraction.
 """
 import numpy as np
 
-from .base import (Backend, VoxelGridResult, normal_neighbourhood, numpy_passthrough_mask, numpy_voxel_grid,
-                   order_clusters, trace_voxels, xyz_of)
+from .base import Backend, normal_neighbourhood, xyz_of
 
 import open3d as o3d  # noqa: E402
 
@@ -36,31 +35,6 @@ class Open3dBackend(Backend):
         mask[np.asarray(kept, dtype=np.int64)] = True
         return mask
 
-    def voxel_grid(self, points, leaf_size_m):
-        xyz = xyz_of(points).astype(np.float64)
-        # Open3D's voxel of a point is floor((p - (min - leaf/2)) / leaf), so its grid moves with the cloud's minimum
-        # (which the sensor noise changes every frame). One sentinel point half a leaf below the leaf-aligned
-        # minimum pins the grid to multiples of the leaf, like PCL's, so both backends keep the same voxels; the
-        # sentinel sits alone in its voxel and is dropped again below.
-        sentinel = (np.floor(xyz.min(axis=0) / leaf_size_m) - 0.5) * leaf_size_m
-        with_sentinel = np.vstack([xyz, sentinel[None]])
-        centroids = np.asarray(_cloud(with_sentinel).voxel_down_sample(leaf_size_m).points)
-        origin = sentinel - leaf_size_m * 0.5
-        in_cells = np.floor((with_sentinel - origin) / leaf_size_m).astype(np.int64)
-        out_cells = np.floor((centroids - origin) / leaf_size_m).astype(np.int64)
-        point_voxel = trace_voxels(in_cells, out_cells)
-        if point_voxel is None:
-            return numpy_voxel_grid(xyz, in_cells[:-1])
-        sentinel_voxel = point_voxel[-1]
-        keep = np.arange(len(centroids)) != sentinel_voxel
-        point_voxel = point_voxel[:-1]
-        point_voxel -= point_voxel > sentinel_voxel  # close the gap the sentinel's voxel leaves
-        return VoxelGridResult(centroids[keep].astype(np.float32), point_voxel)
-
-    def passthrough_mask(self, points, axis, min_m, max_m):
-        # Open3D has no single-axis passthrough (crop() needs a full box); a mask is the same operation
-        return numpy_passthrough_mask(points, axis, min_m, max_m)
-
     def segment_plane(self, points, distance_threshold_m, max_iterations):
         xyz = xyz_of(points)
         if len(xyz) < 3:
@@ -78,16 +52,6 @@ class Open3dBackend(Backend):
         # inliers with the returned plane so plane and inliers agree (PCL does the same with its refined model)
         distance = np.abs(xyz.astype(np.float64) @ plane[:3] + plane[3])
         return plane, np.flatnonzero(distance < distance_threshold_m).astype(np.int64)
-
-    def euclidean_clusters(self, points, cluster_tolerance_m, min_cluster_size, max_cluster_size):
-        xyz = xyz_of(points)
-        if len(xyz) == 0:
-            return []
-        labels = np.asarray(_cloud(xyz).cluster_dbscan(eps=float(cluster_tolerance_m), min_points=1))
-        order = np.argsort(labels, kind="stable")
-        bounds = np.flatnonzero(np.diff(labels[order])) + 1
-        groups = np.split(order, bounds)
-        return order_clusters([g for g in groups if labels[g[0]] >= 0], min_cluster_size, max_cluster_size)
 
     def estimate_normals(self, points, radius_m, max_nn, viewpoint):
         xyz = xyz_of(points)

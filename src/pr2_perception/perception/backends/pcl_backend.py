@@ -7,8 +7,7 @@ and return indices natively.
 """
 import numpy as np
 
-from .base import (AXES, Backend, VoxelGridResult, normal_neighbourhood, numpy_voxel_grid, order_clusters,
-                   trace_voxels, xyz_of)
+from .base import Backend, normal_neighbourhood, xyz_of
 
 import pcl  # noqa: E402  (ImportError here means "backend unavailable"; get_backend reports it)
 
@@ -45,31 +44,6 @@ class PclBackend(Backend):
         sor.set_std_dev_mul_thresh(float(std_dev_mul_thresh))
         return _kept_mask(len(xyz), sor.filter())
 
-    def voxel_grid(self, points, leaf_size_m):
-        xyz = xyz_of(points)
-        cloud = pcl.PointCloud()
-        cloud.from_array(xyz)
-        vox = cloud.make_voxel_grid_filter()
-        vox.set_leaf_size(leaf_size_m, leaf_size_m, leaf_size_m)
-        centroids = vox.filter().to_array()
-        # PCL's voxel of a point: floor(x * (1/leaf)) in float32 arithmetic; reproduce it exactly
-        inv = np.float32(1.0 / leaf_size_m)
-        in_cells = np.floor(xyz * inv).astype(np.int64)
-        out_cells = np.floor(centroids * inv).astype(np.int64)
-        point_voxel = trace_voxels(in_cells, out_cells)
-        if point_voxel is None:
-            return numpy_voxel_grid(xyz, in_cells)
-        return VoxelGridResult(centroids, point_voxel)
-
-    def passthrough_mask(self, points, axis, min_m, max_m):
-        xyz = xyz_of(points)
-        if axis not in AXES:
-            raise ValueError(f"passthrough axis must be x, y or z, got {axis!r}")
-        passthrough = _indexed_cloud(xyz).make_passthrough_filter()
-        passthrough.set_filter_field_name(axis)
-        passthrough.set_filter_limits(float(min_m), float(max_m))
-        return _kept_mask(len(xyz), passthrough.filter())
-
     def segment_plane(self, points, distance_threshold_m, max_iterations):
         xyz = xyz_of(points)
         if len(xyz) < 3:
@@ -85,18 +59,6 @@ class PclBackend(Backend):
         plane = np.asarray(coefficients, dtype=np.float64)
         plane /= np.linalg.norm(plane[:3])
         return plane, np.asarray(inliers, dtype=np.int64)
-
-    def euclidean_clusters(self, points, cluster_tolerance_m, min_cluster_size, max_cluster_size):
-        xyz = xyz_of(points)
-        if len(xyz) == 0:
-            return []
-        cloud = pcl.PointCloud(xyz)
-        ec = cloud.make_EuclideanClusterExtraction()
-        ec.set_ClusterTolerance(float(cluster_tolerance_m))
-        ec.set_MinClusterSize(int(min_cluster_size))
-        ec.set_MaxClusterSize(int(max_cluster_size))
-        ec.set_SearchMethod(cloud.make_kdtree())
-        return order_clusters(ec.Extract(), min_cluster_size, max_cluster_size)
 
     def estimate_normals(self, points, radius_m, max_nn, viewpoint):
         xyz = xyz_of(points)
