@@ -5,28 +5,42 @@ with sensor_msgs.point_cloud2.read_points into a list; pcl_to_ros packs every po
 the cluster colouring loop in Python), statistical outlier removal first on the whole cloud with the seed's k 3 and
 0.00001 sigma, then voxel grid, the two passthroughs, RANSAC, Euclidean clustering 0.05 m / 10-2000 points, the six
 stage clouds converted back to ROS messages, and per cluster: extract, pcl_to_ros, compute_color_histograms
-(read_points loop, colorsys HSV per point), normals and compute_normal_histograms (read_points loop).
+(read_points loop, the course's matplotlib HSV per point), normals and compute_normal_histograms (read_points loop).
 
-The geometric stages use the same library backend as ours (python-pcl or Open3D); the normals are the backend's
-(the seed called the feature_extractor service). Its 192 histogram features get the 6 shape features appended so
-the project's classifier can label the clusters; that costs microseconds.
+The geometric stages are the same code as ours (the library backend, the voxel grid, the clustering) and so are
+the normals (the backend's; the seed called the feature_extractor service, a ROS round trip per cluster left out
+here, so the seed-style time is a lower bound). Its 192 histogram features get the 6 shape features appended so the
+project's classifier can label the clusters; that costs microseconds.
 """
-import colorsys
+import io
 import struct
 import time
 
+import matplotlib.colors
 import numpy as np
 from sensor_msgs import point_cloud2 as pc2
 from sensor_msgs.msg import PointCloud2, PointField
 
 from pr2_perception.perception.backends import get_backend
+from pr2_perception.perception.clustering import euclidean_clusters
 from pr2_perception.perception.features import compute_shape_features
 from pr2_perception.perception.voxels import voxel_grid
 
+try:
+    import pcl
+except ImportError:  # Debian 13: numpy arrays stand in for the PCL clouds
+    pcl = None
+
 
 def ros_to_pcl(msg):
-    points = [[p[0], p[1], p[2], p[3]] for p in pc2.read_points(msg, skip_nans=True)]
-    return np.array(points, dtype=np.float32).reshape(-1, 4)
+    points_list = []
+    for data in pc2.read_points(msg, skip_nans=True):
+        points_list.append([data[0], data[1], data[2], data[3]])
+    if pcl is None:
+        return np.array(points_list, dtype=np.float32).reshape(-1, 4)
+    cloud = pcl.PointCloud_PointXYZRGB()
+    cloud.from_list(points_list)   # the course helper's PCL cloud (from_list keeps colours; from_array does not)
+    return np.array(points_list, dtype=np.float32).reshape(-1, 4)
 
 
 def pcl_to_ros(points):
@@ -46,11 +60,17 @@ def float_to_rgb(value):
     return [(pack & 0x00FF0000) >> 16, (pack & 0x0000FF00) >> 8, pack & 0x000000FF]
 
 
+def rgb_to_hsv(rgb_list):
+    """The course helper's: one matplotlib call per point."""
+    rgb_normalized = [1.0 * rgb_list[0] / 255, 1.0 * rgb_list[1] / 255, 1.0 * rgb_list[2] / 255]
+    return matplotlib.colors.rgb_to_hsv([[rgb_normalized]])[0][0]
+
+
 def compute_color_histograms(cloud, using_hsv=True):
     colours = []
     for point in pc2.read_points(cloud, skip_nans=True):
         rgb = float_to_rgb(point[3])
-        colours.append(np.array(colorsys.rgb_to_hsv(*(c / 255.0 for c in rgb))) * 255 if using_hsv else rgb)
+        colours.append(rgb_to_hsv(rgb) * 255 if using_hsv else rgb)
     channels = [[c[k] for c in colours] for k in range(3)]
     hists = [np.histogram(ch, bins=32, range=(0, 256))[0] for ch in channels]
     features = np.concatenate(hists).astype(np.float64)
@@ -94,13 +114,13 @@ class SeedStylePipeline:
         is_table[inliers] = True
         table, objects = cloud[is_table], cloud[~is_table]
         white = np.array([[p[0], p[1], p[2]] for p in objects], dtype=np.float32).reshape(-1, 3)  # XYZRGB_to_XYZ
-        clusters = b.euclidean_clusters(white, 0.05, 10, 2000)
+        clusters = euclidean_clusters(white, 0.05, 10, 2000)
         coloured = []
         for j, indices in enumerate(clusters):
             for i in indices:
                 coloured.append([white[i][0], white[i][1], white[i][2], float(j)])
         for stage in (noise_filtered, downsampled, passthrough, objects, table, np.array(coloured).reshape(-1, 4)):
-            pcl_to_ros(stage)
+            pcl_to_ros(stage).serialize(io.BytesIO())   # published: rospy serialises in publish()
         labels = []
         for indices in clusters:
             pcl_cluster = objects[indices]

@@ -10,7 +10,8 @@ import yaml
 from pr2_perception.manipulation.pick_list import Dropbox, PickItem, PickListError
 from pick_helpers import DROPBOXES, PICK_LIST_2, det
 from pr2_perception.manipulation.pick_place import (
-    Detection, PickPlaceRequestData, centroid, make_yaml_dict, output_filename, plan_pick_place, send_to_yaml)
+    Detection, PickPlaceRequestData, centroid, make_yaml_dict, output_filename, plan_pick_place, send_to_yaml,
+    write_output_yaml)
 
 # --- centroid ---
 
@@ -255,3 +256,21 @@ def test_nan_confidence_loses_to_any_number():
         plan = plan_pick_place(1, [PickItem("soap", "green")], DROPBOXES, order)
         assert plan.requests[0].pick_position == pytest.approx((0.5, 0.0, 0.7), abs=1e-6)
         assert plan.ignored == [nan]
+
+
+def test_an_output_file_is_only_replaced_by_the_same_scene(tmp_path):
+    plan = plan_pick_place(1, [PickItem("soap", "green")], DROPBOXES, [det("soap", 0.5, 0.0)])
+    path = write_output_yaml(1, tmp_path, plan.yaml_dicts())
+    assert path == output_filename(1, tmp_path)
+    write_output_yaml(1, tmp_path, plan.yaml_dicts())                      # the same scene again: replaced
+    other = plan_pick_place(2, [PickItem("soap", "green")], DROPBOXES, [det("soap", 0.6, 0.0)])
+    path.write_text(yaml.safe_dump({"object_list": other.yaml_dicts()}))   # scene 2's result in output_1.yaml
+    before = path.read_text()
+    with pytest.raises(PickListError, match="holds the result of scene 2: not replaced by scene 1"):
+        write_output_yaml(1, tmp_path, plan.yaml_dicts())
+    path.write_text("just notes\n")
+    with pytest.raises(PickListError, match="not an output file"):
+        write_output_yaml(1, tmp_path, plan.yaml_dicts())
+    assert path.read_text() == "just notes\n" and before != path.read_text()
+    with pytest.raises(PickListError, match="test_scene_num"):
+        write_output_yaml(True, tmp_path, plan.yaml_dicts())

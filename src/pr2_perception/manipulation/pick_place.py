@@ -17,6 +17,7 @@ import yaml
 from ..atomic import atomic_write_text
 from ..labels import UNKNOWN_LABEL
 from ..validation import as_int, require
+from ..yaml_file import read_yaml
 from .pick_list import PickItem, PickListError, Position
 
 # The RoboND set-up: red items go to the dropbox named "left" (left arm), green ones to "right" (right arm).
@@ -148,3 +149,19 @@ def send_to_yaml(path, dict_list) -> Path:
     text = yaml.safe_dump({"object_list": list(dict_list)}, sort_keys=False, default_flow_style=False)
     atomic_write_text(path, text)
     return path
+
+
+def write_output_yaml(test_scene_num, directory, dict_list) -> Path:
+    """send_to_yaml to <directory>/output_<scene>.yaml, but never over another scene's result: an existing file is
+    replaced only when every entry in it is for this scene (PickListError otherwise, the file untouched)."""
+    scene = checked_scene_num(test_scene_num)
+    path = output_filename(scene, directory)
+    if path.exists():
+        data = read_yaml(path, PickListError, "output file")
+        entries = data.get("object_list") if isinstance(data, dict) else None
+        if not isinstance(entries, list):
+            raise PickListError(f"{path} exists and is not an output file (no object_list): not replaced")
+        theirs = sorted({e.get("test_scene_num") for e in entries if isinstance(e, dict)} - {scene}, key=str)
+        if theirs:
+            raise PickListError(f"{path} holds the result of scene {theirs[0]}: not replaced by scene {scene}'s")
+    return send_to_yaml(path, dict_list)

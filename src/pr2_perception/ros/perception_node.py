@@ -14,23 +14,18 @@ from typing import Optional
 
 import numpy as np
 import rospy
-from geometry_msgs.msg import Point, Pose
+from geometry_msgs.msg import Point
 from sensor_msgs.msg import JointState, PointCloud2
-from std_msgs.msg import Float64, Int32, String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..manipulation.collision_map import CollisionMap
-from ..manipulation.pick_list import PickListError, parse_dropboxes, parse_pick_list
-from ..manipulation.pick_place import Detection, checked_scene_num, output_filename, plan_pick_place, send_to_yaml
-from ..manipulation.stabilizer import ResultStabilizer
 from ..perception.classifier import ClassifierError
-from ..perception.cloud import (CloudFormatError, array_to_cloud_msg, cloud_msg_columns, cloud_msg_to_array,
-                               make_points)
+from ..perception.cloud import (CloudFormatError, array_to_cloud_msg, cloud_msg_columns, make_points)
 from ..perception.config import BACKENDS, ConfigError, PipelineConfig
 from ..perception.model_file import load_model
 from ..perception.pipeline import PerceptionPipeline
 from ..perception.recognition import ObjectRecognizer
 from ..validation import Checked, InputError, spec
+from .pr2_mover import Pr2Mover
 
 USAGE = """usage: rosrun pr2_perception perception_node _model_path:=MODEL.npz [_backend:=auto] [_min_confidence:=0.6]
              [_output_dir:=DIR] [_stable_frames:=3] [_execute:=false] [_frame_id:=world] [pipeline params...]
@@ -41,10 +36,6 @@ Subscribes /pr2/world/points (remappable: /pr2/world/points:=/your/points). Publ
 Reads /object_list, /dropbox and /test_scene_num, and writes <output_dir>/output_<scene>.yaml once the labels are
 stable for ~stable_frames clouds. Pipeline params (see config/perception.yaml) are read from the private namespace."""
 
-# Look at the left, then the right side table. Not the full +-pi/2: turning in place, the stand-in's tucked arm
-# sweeps into the main table's front edge at ~1.44 rad (measured); at 1.2 rad the side table and its dropbox fill
-# the view (~25k dropbox points) and nothing is touched.
-SIDE_TABLE_YAWS = (1.2, -1.2)
 STAGE_TOPICS = {"noise_filtered": "/pcl_noise_filtered", "downsampled": "/pcl_downsampled",
                 "passthrough": "/pcl_passthrough", "table": "/pcl_table", "objects": "/pcl_objects",
                 "cluster": "/pcl_cluster"}
@@ -116,19 +107,13 @@ class PerceptionNode:
         classifier = load_model(config.model_path)  # ModelFileError: fatal in main()
         pipeline = PerceptionPipeline(config.pipeline, backend=config.backend, logger=_RosLogger())
         self.recognizer = ObjectRecognizer(pipeline, classifier, config.min_confidence)
-        self.stabilizer = ResultStabilizer(frames_required=config.stable_frames)
-        self.scene_num = None
-        self.written = None            # path of the YAML written for the current scene
         self.inbox = _Latest()
         self.stage_pubs = {stage: rospy.Publisher(topic, PointCloud2, queue_size=1)
                            for stage, topic in STAGE_TOPICS.items()}
         self.marker_pub = rospy.Publisher("/object_markers", MarkerArray, queue_size=1)
         self.detected_pub = rospy.Publisher("/detected_objects", DetectedObjectsArray, queue_size=1)
-        self.map_pub = rospy.Publisher("/pr2/3d_map/points", PointCloud2, queue_size=1, latch=True)
-        self.turn_pub = rospy.Publisher("/pr2/world_joint_controller/command", Float64, queue_size=1)
         self.world_yaw = None          # from /joint_states; clouds are ignored while the robot is turned/turning
-        self.collision_map = CollisionMap()
-        self.last_recognition = None
+        self.mover = Pr2Mover(config, self)
         rospy.Subscriber("/joint_states", JointState, self._on_joint_states, queue_size=1)
         self.sub = rospy.Subscriber("/pr2/world/points", PointCloud2, self.pcl_callback, queue_size=1,
                                     buff_size=2 ** 26)
@@ -179,12 +164,11 @@ class PerceptionNode:
             rospy.logwarn_throttle(warn, f"perception_node: unreadable cloud skipped: {exc}")
             return None
         recognition = self.recognizer.recognize(points)
-        self.last_recognition = recognition
         result = recognition.pipeline
         if result.reason and not result.clusters:
             rospy.logwarn_throttle(warn, f"perception_node: nothing found in this cloud: {result.reason}")
         self._publish(msg.header, recognition)
-        self._mover(recognition)
+        self.mover.update(recognition)
         return recognition
 
     def _publish(self, header, recognition):
@@ -209,118 +193,6 @@ class PerceptionNode:
                                len(recognition.objects), recognition.labels,
                                recognition.timings.get("total", 0.0) * 1000)
 
-    # --- pr2_mover ---
-
-    def _mover(self, recognition):
-        if self.config.test_scene_num is not None:
-            scene = self.config.test_scene_num
-        else:
-            try:  # a bool, float or string is refused, never coerced: it would overwrite another scene's result
-                scene = checked_scene_num(rospy.get_param("/test_scene_num"), "/test_scene_num")
-            except KeyError:
-                rospy.logwarn_throttle(self.config.warn_period_s, "perception_node: no /test_scene_num; no YAML "
-                                       "written (waiting for it)")
-                return
-            except PickListError as exc:
-                rospy.logwarn_throttle(self.config.warn_period_s, f"perception_node: {exc}; no YAML written "
-                                       "(retrying with every cloud)")
-                return
-        if scene != self.scene_num:  # a new scene: start over
-            self.scene_num, self.written = scene, None
-            self.stabilizer.reset()
-        detections = [Detection(o.label, o.full_cluster, o.confidence) for o in recognition.objects]
-        if not self.stabilizer.update(detections):
-            return
-        self.pr2_mover(list(self.stabilizer.result.detections), scene)
-
-    def pr2_mover(self, detections, scene):
-        try:
-            dropboxes = parse_dropboxes(_required_param("/dropbox"))
-            pick_list = parse_pick_list(_required_param("/object_list"), dropboxes)
-            plan = plan_pick_place(scene, pick_list, dropboxes, detections)
-        except PickListError as exc:
-            rospy.logerr_throttle(self.config.warn_period_s, f"perception_node: cannot plan scene {scene}: {exc} "
-                                  "(retrying: the params may still arrive)")
-            self.stabilizer.reset()
-            return
-        path = send_to_yaml(output_filename(scene, self.config.output_dir), plan.yaml_dicts())
-        self.written = path
-        rospy.loginfo("perception_node: wrote %s: %d of %d pick-list items%s", path, len(plan.requests),
-                      len(pick_list), f" (missing: {[m.name for m in plan.missing]})" if plan.missing else "")
-        if self.config.execute:
-            self._execute(plan)
-
-    # --- collision map and looking around (the original's optional challenge) ---
-
-    def _turn_to(self, yaw):
-        """Command the world joint and wait until /joint_states says the robot is there."""
-        self.turn_pub.publish(Float64(yaw))
-        deadline = rospy.Time.now() + rospy.Duration(self.config.turn_timeout_s)
-        last, still_since = None, rospy.Time.now()
-        while not rospy.is_shutdown() and rospy.Time.now() < deadline:
-            current = self.world_yaw
-            if current is not None and abs(current - yaw) < self.config.turn_tolerance_rad:
-                return True
-            if current is not None and last is not None and abs(current - last) > 0.002:
-                still_since = rospy.Time.now()
-            elif (rospy.Time.now() - still_since).to_sec() > 5.0 and current is not None:
-                rospy.logwarn(f"perception_node: the robot stopped at world_joint {current:.2f} rad on its way to "
-                              f"{yaw:.2f} rad (blocked?)")
-                return False
-            last = current if current is not None else last
-            rospy.sleep(0.1)
-        rospy.logwarn(f"perception_node: the robot did not reach world_joint {yaw:.2f} rad in "
-                      f"{self.config.turn_timeout_s:.0f} s")
-        return False
-
-    def _cloud_after(self, since):
-        """The first cloud stamped after `since` (clouds taken during the turn are discarded)."""
-        deadline = rospy.Time.now() + rospy.Duration(self.config.turn_timeout_s)
-        while not rospy.is_shutdown() and rospy.Time.now() < deadline:
-            msg = self.inbox.take(timeout=0.5)
-            if msg is not None and msg.header.stamp > since:
-                try:
-                    return cloud_msg_to_array(msg)
-                except CloudFormatError as exc:
-                    rospy.logwarn_throttle(self.config.warn_period_s, f"perception_node: bad cloud: {exc}")
-        return None
-
-    def look_around(self):
-        """Turn to each side table, add what the camera sees there to the collision map, and turn back."""
-        for yaw in SIDE_TABLE_YAWS:
-            if self._turn_to(yaw):
-                points = self._cloud_after(rospy.Time.now())
-                if points is not None:
-                    self.collision_map.add_surroundings(points)
-                    rospy.loginfo("perception_node: collision map: side table at %.2f rad added (%d points)",
-                                  yaw, len(points))
-        self._turn_to(0.0)
-
-    def _publish_map(self, target_name):
-        cloud = self.collision_map.without(target_name)
-        self.map_pub.publish(array_to_cloud_msg(cloud, self.config.frame_id, rospy.Time.now()))
-
-    def _execute(self, plan):
-        from ..srv import PickPlace
-        try:
-            rospy.wait_for_service("pick_place_routine", timeout=5.0)
-        except rospy.ROSException:
-            rospy.logwarn("perception_node: ~execute is on but pick_place_routine is not available; not executing")
-            return
-        self.collision_map.set_scene(self.last_recognition)
-        if self.config.look_around:
-            self.look_around()
-        call = rospy.ServiceProxy("pick_place_routine", PickPlace)
-        for req in plan.requests:
-            self._publish_map(req.object_name)  # the planner must not avoid the object it is about to grasp
-            try:
-                resp = call(Int32(req.test_scene_num), String(req.object_name), String(req.arm_name),
-                            _pose(req.pick_position), _pose(req.place_position))
-                rospy.loginfo("perception_node: pick_place_routine %s -> %s", req.object_name, resp.success)
-            except rospy.ServiceException as exc:
-                rospy.logerr(f"perception_node: pick_place_routine {req.object_name} failed: {exc}")
-
-
 def result_messages(recognition, frame, stamp):
     """(MarkerArray of labels, DetectedObjectsArray) of one recognition: what each cloud's callback publishes."""
     from ..msg import DetectedObject, DetectedObjectsArray
@@ -338,20 +210,6 @@ def result_messages(recognition, frame, stamp):
         detected.objects.append(DetectedObject(label=obj.label,
                                                cloud=array_to_cloud_msg(obj.full_cluster, frame, stamp)))
     return markers, detected
-
-
-def _required_param(name):
-    try:
-        return rospy.get_param(name)
-    except KeyError:
-        raise PickListError(f"param {name} is not set (load config/dropbox.yaml and a pick list, as "
-                            "pick_place_project.launch does)") from None
-
-
-def _pose(position):
-    pose = Pose()
-    pose.position.x, pose.position.y, pose.position.z = position
-    return pose
 
 
 class _RosLogger:
