@@ -47,3 +47,12 @@ def test_empty_cloud_gives_no_objects(trained):
     pipe, clf, _ = trained
     rec = ObjectRecognizer(pipe, clf).recognize(np.zeros((0, 4), np.float32))
     assert rec.objects == [] and rec.pipeline.reason
+
+
+def test_a_cloud_without_colour_gives_no_confident_label(trained):
+    """Depth only (or colour the node could not read): every cluster is unknown at confidence 0, whatever the
+    classifier would have guessed from the shape and normals alone."""
+    pipe, clf, frame = trained
+    rec = ObjectRecognizer(pipe, clf, min_confidence=0.0).recognize(frame.points[:, :3])
+    assert len(rec.objects) == len(frame.objects)
+    assert set(rec.labels) == {"unknown"} and all(o.confidence == 0.0 for o in rec.objects)

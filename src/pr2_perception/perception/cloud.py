@@ -114,8 +114,9 @@ class PointColumns:
         return cls(points[:, 0], points[:, 1], points[:, 2], points[:, 3] if points.shape[1] > 3 else None)
 
 
-# the most coordinates a sensor in a room reports: readings beyond it are a wrong byte order or a wrong layout
-PLAUSIBLE_RANGE_M = 1.0e3
+# the sizes of coordinates a sensor reports: a wrong byte order or layout gives mostly astronomically large or
+# vanishingly small numbers (a byte-swapped float is one or the other), a real cloud almost none
+PLAUSIBLE_RANGE_M = (1.0e-4, 1.0e3)
 
 
 def _field_dtype(field, msg):
@@ -188,9 +189,11 @@ def cloud_msg_columns(msg) -> PointColumns:
         # about a thousand points, evenly spread, are enough to tell a wrong byte order or layout
         sample = np.abs(np.stack([a[:: max(1, n // 1000)] for a in xyz]))
         sample = sample[:, np.isfinite(sample).all(axis=0)]
-        if sample.size and np.median(sample) > PLAUSIBLE_RANGE_M:
+        implausible = (sample < PLAUSIBLE_RANGE_M[0]) | (sample > PLAUSIBLE_RANGE_M[1])
+        if sample.size and implausible.mean() > 0.5:
             raise CloudFormatError(
-                f"coordinates are {np.median(sample):.3g} m and more: not a sensor's cloud as declared "
+                f"{implausible.mean():.0%} of the coordinates are below {PLAUSIBLE_RANGE_M[0]:g} m or above "
+                f"{PLAUSIBLE_RANGE_M[1]:g} m: not a sensor's cloud as declared "
                 f"(is_bigendian = {bool(msg.is_bigendian)}, fields "
                 f"{[(f.name, f.offset, f.datatype) for f in msg.fields]})")
     rgb = None

@@ -55,6 +55,10 @@ class ObjectRecognizer:
         recognition.timings["features"] = time.perf_counter() - tick
         tick = time.perf_counter()
         labels, confidence = self.classifier.predict_with_confidence(features, self.min_confidence)
+        # a cluster without colour (a depth-only cloud, a colour field the node could not read) cannot be told
+        # apart by a model trained on colour: unknown, never a confident guess from its shape alone
+        colourless = np.array([not np.isfinite(c[:, 3]).any() for c in result.clusters])
+        labels, confidence = np.where(colourless, UNKNOWN_LABEL, labels), np.where(colourless, 0.0, confidence)
         recognition.timings["classify"] = time.perf_counter() - tick
         for label, conf, cluster, full, centroid in zip(labels, confidence, result.clusters, result.full_clusters,
                                                          result.centroids()):

@@ -226,6 +226,8 @@ class ModelLibrary:
         sdf_path = sdf_file_of(folder) if path.endswith("model.config") else path
         try:
             sdf = parse_sdf(sdf_path, self.resolve_uri)
+        except ModelError:
+            raise                                       # already names the file and the field
         except ValueError as exc:
             raise ModelError(f"{sdf_path}: {exc}") from exc
         warnings, visuals, collisions, corners, friction = list(sdf.warnings), [], [], [], None
