@@ -60,6 +60,7 @@ class PerceptionNodeConfig(Checked):
     frame_id: str = spec("world", nonempty=True)
     test_scene_num: Optional[int] = spec(None, ge=1)   # default: the global /test_scene_num the launch file sets
     warn_period_s: float = spec(5.0, gt=0)
+    slow_cloud_s: float = spec(0.5, gt=0)  # a cloud taking longer is logged with where its time went
     look_around: bool = True       # with execute: turn to the side tables for the collision map first
     turn_tolerance_rad: float = spec(0.01, gt=0)
     turn_timeout_s: float = spec(60.0, gt=0)
@@ -164,6 +165,11 @@ class PerceptionNode:
             rospy.logwarn_throttle(warn, f"perception_node: unreadable cloud skipped: {exc}")
             return None
         recognition = self.recognizer.recognize(points)
+        total = recognition.timings.get("total", 0.0)
+        if total > self.config.slow_cloud_s:
+            stages = ", ".join(f"{k} {v * 1000:.0f} ms" for k, v in recognition.timings.items() if k != "total")
+            rospy.logwarn_throttle(warn, f"perception_node: a cloud of {len(points)} points took {total:.2f} s "
+                                         f"({stages}); ~max_input_points and the crop bound the work")
         result = recognition.pipeline
         if result.reason and not result.clusters:
             rospy.logwarn_throttle(warn, f"perception_node: nothing found in this cloud: {result.reason}")
