@@ -2,10 +2,11 @@ cmake_minimum_required(VERSION 3.10)
 project(pr2_perception)
 
 find_package(catkin REQUIRED COMPONENTS
-  message_generation
-  std_msgs
-  sensor_msgs
+  dynamic_reconfigure
   geometry_msgs
+  message_generation
+  sensor_msgs
+  std_msgs
 )
 
 # The ROS-free library lives in src/pr2_perception; generated messages are merged into the same package.
@@ -13,9 +14,11 @@ catkin_python_setup()
 
 add_message_files(FILES DetectedObject.msg DetectedObjectsArray.msg)
 add_service_files(FILES PickPlace.srv SpawnModel.srv CaptureSample.srv DeleteModel.srv)
-generate_messages(DEPENDENCIES std_msgs sensor_msgs geometry_msgs)
+generate_messages(DEPENDENCIES geometry_msgs sensor_msgs std_msgs)
+# perception_node's live tuning (pr2_perception.cfg.PerceptionConfig); before catkin_package()
+generate_dynamic_reconfigure_options(cfg/Perception.cfg)
 
-catkin_package(CATKIN_DEPENDS message_runtime std_msgs sensor_msgs geometry_msgs)
+catkin_package(CATKIN_DEPENDS dynamic_reconfigure geometry_msgs message_runtime sensor_msgs std_msgs)
 
 catkin_install_python(PROGRAMS
   scripts/evaluate_scenes

@@ -8,7 +8,7 @@ import yaml
 
 from pr2_perception.perception.config import (
     BACKENDS, FILTER_STAGES, ClusteringConfig, ConfigError, OutlierRemovalConfig, PassthroughLimit, PipelineConfig,
-    PlaneConfig, VoxelGridConfig,
+    PlaneConfig, VoxelGridConfig, flat_parameters, from_flat, to_flat,
 )
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
@@ -220,3 +220,44 @@ def test_empty_yaml_file_is_defaults(tmp_path):
     path = tmp_path / "empty.yaml"
     path.write_text("# nothing\n")
     assert PipelineConfig.from_yaml(path) == PipelineConfig()
+
+
+# --- the flat view (dynamic_reconfigure) ---
+
+@pytest.mark.parametrize("path", [DEFAULT_CONFIG, SEED_CONFIG], ids=["perception", "perception_seed"])
+def test_flat_view_round_trips(path):
+    config = PipelineConfig.from_yaml(path)
+    flat = to_flat(config)
+    assert set(flat) == {name for name, *_ in flat_parameters()}
+    assert from_flat(flat) == config
+    assert {type(flat[name]) for name, kind, *_ in flat_parameters() if kind is float} == {float}
+
+
+def test_flat_defaults_are_the_config_defaults():
+    defaults = {name: default for name, _, default, _ in flat_parameters()}
+    assert from_flat(defaults) == PipelineConfig()
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"voxel_grid_leaf_size_m": -0.01}, "voxel_grid_leaf_size_m = -0.01: must be > 0"),
+    ({"clustering_min_cluster_size": 30000}, "clustering_min_cluster_size = 30000: must be <= max_cluster_size"),
+    ({"filter_stages": "passthrough,median"}, "filter_stages = 'median'"),
+    ({"backend": "cuda"}, "backend = 'cuda': must be one of"),
+    ({"plane_max_iterations": 2.5}, "plane_max_iterations = 2.5: expected a whole number"),
+    ({"passthrough_z_min_m": 2.0}, "passthrough_z_min_m = 2.0: must be < max_m"),
+    ({"passthrough_y_max_m": float("nan")}, "passthrough_y_max_m = nan: expected a finite number"),
+    ({"passthrough_x_enabled": 1}, "passthrough_x_enabled = 1: expected true or false"),
+])
+def test_flat_values_are_checked_naming_the_flat_parameter(change, message):
+    flat = dict(to_flat(PipelineConfig()), **change)
+    with pytest.raises(ConfigError) as info:
+        from_flat(flat)
+    assert message in str(info.value)
+
+
+def test_flat_passthrough_axes():
+    flat = dict(to_flat(PipelineConfig()), passthrough_x_enabled=True, passthrough_x_min_m=0.2,
+                passthrough_x_max_m=0.9, passthrough_y_enabled=False)
+    assert from_flat(flat).passthrough == (PassthroughLimit("z", 0.6, 1.1), PassthroughLimit("x", 0.2, 0.9))
+    with pytest.raises(ConfigError, match="max_input_points is required"):
+        from_flat({k: v for k, v in flat.items() if k != "max_input_points"})

@@ -3,10 +3,12 @@ update (pr2_perception.validation: unknown keys and bad values raise ConfigError
 ``voxel_grid.leaf_size_m = -0.01: must be > 0``), so a typo in a launch file fails at start-up instead of silently
 using a default.
 """
+import dataclasses
+import re
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
-from ..validation import Checked, InputError, require, spec
+from ..validation import Checked, InputError, field_docs, require, spec
 from ..yaml_file import read_yaml
 
 FILTER_STAGES = ("outlier_removal", "voxel_grid", "passthrough")
@@ -106,5 +108,91 @@ class PipelineConfig(_Config):
             raise ConfigError(f"{path}: {exc}") from None
 
 
+
+
+# --- a flat view of every parameter, for dynamic_reconfigure (whose names cannot nest) ---
+
+PASSTHROUGH_AXES = ("z", "y", "x")     # the order enabled limits are applied in; z first: it drops the most
+_NO_LIMIT_M = 10.0                      # the bounds shown for an axis without a limit
+
+
+def _sections():
+    return {"outlier_removal": OutlierRemovalConfig, "voxel_grid": VoxelGridConfig, "plane": PlaneConfig,
+            "clustering": ClusteringConfig}
+
+
+def flat_parameters():
+    """[(name, type, default, doc)] of every pipeline parameter as one flat name (section_field), in a fixed
+    order: what cfg/Perception.cfg declares and what to_flat/from_flat read and write."""
+    defaults, out = PipelineConfig(), []
+    docs = field_docs(PipelineConfig)
+    out.append(("backend", str, defaults.backend, docs["backend"]))
+    out.append(("filter_stages", str, ",".join(defaults.filter_order), "filter stages in order, comma-separated: "
+                + ", ".join(FILTER_STAGES)))
+    for section, cls in _sections().items():
+        docs = field_docs(cls)
+        for name, value in dataclasses.asdict(getattr(defaults, section)).items():
+            out.append((f"{section}_{name}", type(value), value, docs[name] or name))
+    limits = {limit.axis: limit for limit in defaults.passthrough}
+    for axis in PASSTHROUGH_AXES:
+        on = axis in limits
+        out.append((f"passthrough_{axis}_enabled", bool, on, f"crop along {axis}"))
+        out.append((f"passthrough_{axis}_min_m", float, limits[axis].min_m if on else -_NO_LIMIT_M,
+                    f"keep {axis} >= this (m)"))
+        out.append((f"passthrough_{axis}_max_m", float, limits[axis].max_m if on else _NO_LIMIT_M,
+                    f"keep {axis} <= this (m)"))
+    out.append(("max_input_points", int, defaults.max_input_points, "larger clouds are refused"))
+    return out
+
+
+def to_flat(config: PipelineConfig) -> dict:
+    """name -> value of every flat parameter (see flat_parameters). Several limits on one axis become their
+    intersection (the same crop)."""
+    flat = {"backend": config.backend, "filter_stages": ",".join(config.filter_order),
+            "max_input_points": config.max_input_points}
+    for section in _sections():
+        for name, value in dataclasses.asdict(getattr(config, section)).items():
+            flat[f"{section}_{name}"] = value
+    for axis in PASSTHROUGH_AXES:
+        limits = [limit for limit in config.passthrough if limit.axis == axis]
+        flat[f"passthrough_{axis}_enabled"] = bool(limits)
+        flat[f"passthrough_{axis}_min_m"] = max((lim.min_m for lim in limits), default=-_NO_LIMIT_M)
+        flat[f"passthrough_{axis}_max_m"] = min((lim.max_m for lim in limits), default=_NO_LIMIT_M)
+    return flat
+
+
+def from_flat(flat: dict) -> PipelineConfig:
+    """The PipelineConfig of a complete set of flat values; ConfigError naming the flat parameter (and keeping
+    nothing half-applied: the caller keeps its old config)."""
+    missing = sorted({name for name, *_ in flat_parameters()} - set(flat))
+    if missing:
+        raise ConfigError(f"{missing[0]} is required")
+    data = {"backend": flat["backend"], "max_input_points": flat["max_input_points"]}
+    order = flat["filter_stages"]
+    data["filter_order"] = [s.strip() for s in order.split(",") if s.strip()] if isinstance(order, str) else order
+    for section, cls in _sections().items():
+        data[section] = {f.name: flat[f"{section}_{f.name}"] for f in dataclasses.fields(cls)}
+    data["passthrough"] = []
+    for axis in PASSTHROUGH_AXES:
+        enabled = flat[f"passthrough_{axis}_enabled"]
+        if not isinstance(enabled, bool):
+            raise ConfigError(f"passthrough_{axis}_enabled = {enabled!r}: expected true or false")
+        if enabled:
+            data["passthrough"].append({"axis": axis, "min_m": flat[f"passthrough_{axis}_min_m"],
+                                        "max_m": flat[f"passthrough_{axis}_max_m"]})
+    try:
+        return PipelineConfig.from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(_flat_name(str(exc), [limit["axis"] for limit in data["passthrough"]])) from None
+
+
+def _flat_name(message, axes):
+    """A nested key in a message as its flat name: 'voxel_grid.leaf_size_m = ...' -> 'voxel_grid_leaf_size_m = ...',
+    'passthrough[1].min_m' -> 'passthrough_<the second enabled axis>_min_m'."""
+    message = re.sub(r"\b(outlier_removal|voxel_grid|plane|clustering)\.", r"\1_", message)
+    message = re.sub(r"^filter_order\b", "filter_stages", message)
+    return re.sub(r"passthrough\[(\d+)\]\.", lambda m: f"passthrough_{axes[int(m.group(1))]}_", message)
+
+
 __all__ = ["PipelineConfig", "OutlierRemovalConfig", "VoxelGridConfig", "PassthroughLimit", "PlaneConfig",
-           "ClusteringConfig", "ConfigError", "FILTER_STAGES", "BACKENDS"]
+           "ClusteringConfig", "ConfigError", "FILTER_STAGES", "BACKENDS", "flat_parameters", "to_flat", "from_flat"]

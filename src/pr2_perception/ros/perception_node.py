@@ -20,7 +20,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ..perception.classifier import ClassifierError
 from ..perception.cloud import (CloudFormatError, array_to_cloud_msg, cloud_msg_columns, make_points)
-from ..perception.config import BACKENDS, ConfigError, PipelineConfig
+from ..perception.backends import BackendUnavailable
+from ..perception.config import ConfigError, PipelineConfig, flat_parameters, from_flat, to_flat
 from ..perception.model_file import load_model
 from ..perception.pipeline import PerceptionPipeline
 from ..perception.recognition import ObjectRecognizer
@@ -52,7 +53,6 @@ class PerceptionNodeConfig(Checked):
 
     model_path: str = spec(nonempty=True)
     pipeline: PipelineConfig = PipelineConfig()
-    backend: Optional[str] = spec(None, choices=BACKENDS)   # None: the pipeline config's
     min_confidence: float = spec(0.6, ge=0.0, le=1.0)
     output_dir: str = "."
     stable_frames: int = spec(3, ge=1)
@@ -73,8 +73,11 @@ class PerceptionNodeConfig(Checked):
             raise ConfigError("~model_path is not set: train a model (rosrun pr2_perception train_svm.py) and pass "
                               "_model_path:=... or the launch file's model:=... argument")
         node_keys = {f.name for f in dataclasses.fields(cls)} - {"pipeline"}
+        # the flat names are dynamic_reconfigure's mirror of the last live tuning: start-up reads the nested ones
+        # (backend and max_input_points are both at once, with the same meaning)
+        mirror = {name for name, *_ in flat_parameters()} - {"backend", "max_input_points"}
         node = {k: v for k, v in private.items() if k in node_keys}
-        pipeline = PipelineConfig.from_dict({k: v for k, v in private.items() if k not in node_keys}, "~")
+        pipeline = PipelineConfig.from_dict({k: v for k, v in private.items() if k not in node_keys | mirror}, "~")
         for key in ("model_path", "output_dir"):
             if isinstance(node.get(key), str):
                 node[key] = os.path.expanduser(node[key])
@@ -106,7 +109,7 @@ class PerceptionNode:
         from ..msg import DetectedObjectsArray
         self.config = config
         classifier = load_model(config.model_path)  # ModelFileError: fatal in main()
-        pipeline = PerceptionPipeline(config.pipeline, backend=config.backend, logger=_RosLogger())
+        pipeline = PerceptionPipeline(config.pipeline, logger=_RosLogger())
         self.recognizer = ObjectRecognizer(pipeline, classifier, config.min_confidence)
         self.inbox = _Latest()
         self.stage_pubs = {stage: rospy.Publisher(topic, PointCloud2, queue_size=1)
@@ -119,9 +122,35 @@ class PerceptionNode:
         self.sub = rospy.Subscriber("/pr2/world/points", PointCloud2, self.pcl_callback, queue_size=1,
                                     buff_size=2 ** 26)
         self.worker = threading.Thread(target=self._work, name="perception_worker", daemon=True)
+        # live tuning: every pipeline parameter, flat (dynamic_reconfigure cannot nest names), seeded with the
+        # start-up config so the server starts from config/perception.yaml and not from the .cfg's defaults
+        from dynamic_reconfigure.server import Server
+        from ..cfg import PerceptionConfig
+        for name, value in to_flat(config.pipeline).items():
+            rospy.set_param(f"~{name}", value)
+        self.reconfigure_server = Server(PerceptionConfig, self._on_reconfigure)
         rospy.loginfo("perception_node: model %s (%s), backend %s, unknown below confidence %.2f",
                       config.model_path, ", ".join(classifier.classes_), pipeline.backend.name,
                       config.min_confidence)
+
+    def _on_reconfigure(self, values, level):
+        """dynamic_reconfigure: a valid set of values applies from the next cloud; an invalid one is refused with
+        one message naming the parameter, and the previous values stay (the server keeps what this returns)."""
+        current = self.recognizer.pipeline.config
+        flat = {name: values[name] for name, *_ in flat_parameters()}
+        if flat == to_flat(current):
+            return values
+        try:
+            pipeline = PerceptionPipeline(from_flat(flat), logger=_RosLogger())
+        except (InputError, BackendUnavailable, ValueError) as exc:
+            rospy.logerr(f"perception_node: reconfigure refused: {exc}; the previous values stay")
+            values.update(to_flat(current))
+            return values
+        changed = {k: v for k, v in to_flat(pipeline.config).items() if to_flat(current)[k] != v}
+        self.recognizer.pipeline = pipeline   # one assignment: the worker's next cloud uses the new pipeline
+        rospy.loginfo(f"perception_node: reconfigured {changed} (backend {pipeline.backend.name}), from the next "
+                      "cloud")
+        return values
 
     def start(self):
         self.worker.start()
