@@ -7,6 +7,7 @@ import unittest
 
 import rospy
 import rostest
+from dynamic_reconfigure import DynamicReconfigureParameterException
 from dynamic_reconfigure.client import Client
 from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import PointCloud2
@@ -81,7 +82,7 @@ class Reconfigure(unittest.TestCase):
                 self.assertAlmostEqual(kept["voxel_grid_leaf_size_m"], 0.01)
                 self.assertEqual(kept["clustering_min_cluster_size"], 8)
                 self.assertEqual(self.client.get_configuration(timeout=10)["backend"], "auto")
-        with self.assertRaises(Exception):   # a wrong type never reaches the node: the client refuses it
+        with self.assertRaises(DynamicReconfigureParameterException):   # a wrong type never reaches the node
             self.client.update_configuration({"voxel_grid_min_points_per_voxel": "many"})
         self.assertGreater(self._points_after(time.time()), 100)   # still serving
 
