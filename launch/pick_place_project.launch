@@ -1,7 +1,16 @@
 <launch>
   <!-- The RoboND pick-and-place project in pybullet: scene:=1|2|3 loads config/worlds/test<scene>.yaml, the
-       matching pick list into /object_list and the dropboxes into /dropbox. -->
+       matching pick list into /object_list and the dropboxes into /dropbox. Your own scene: world:= (a name in
+       config/worlds or a path), pick_list:= and dropbox:= (YAML files), scene:= its test_scene_num (output_<n>). -->
   <arg name="scene" default="1"/>
+  <arg name="world" default="test$(arg scene)"/>
+  <arg name="pick_list" default="$(find pr2_perception)/config/pick_list_$(arg scene).yaml"/>
+  <arg name="dropbox" default="$(find pr2_perception)/config/dropbox.yaml"/>
+  <!-- sim:=false: no simulator, perception on whatever publishes /pr2/world/points (a camera, a rosbag) -->
+  <arg name="sim" default="true"/>
+  <arg name="rviz" default="false"/>
+  <!-- the pipeline's parameters (e.g. a YAML that tools/tune_pipeline wrote) -->
+  <arg name="perception_config" default="$(find pr2_perception)/config/perception.yaml"/>
   <arg name="models_dir" default=""/>
   <arg name="rate" default="2.0"/>
   <arg name="noise" default="true"/>
@@ -18,12 +27,12 @@
   <!-- evaluation: pr2_sim writes pick outcomes (simulator truth) and an overhead PNG after each pick here -->
   <arg name="report_dir" default=""/>
 
-  <rosparam command="load" file="$(find pr2_perception)/config/pick_list_$(arg scene).yaml"/>
-  <rosparam command="load" file="$(find pr2_perception)/config/dropbox.yaml"/>
+  <rosparam command="load" file="$(arg pick_list)"/>
+  <rosparam command="load" file="$(arg dropbox)"/>
   <param name="test_scene_num" value="$(arg scene)"/>
 
-  <node pkg="pr2_perception" type="pr2_sim" name="pr2_sim" output="screen" required="true">
-    <param name="world" value="test$(arg scene)"/>
+  <node if="$(arg sim)" pkg="pr2_perception" type="pr2_sim" name="pr2_sim" output="screen" required="true">
+    <param name="world" value="$(arg world)"/>
     <param name="models_dir" value="$(arg models_dir)"/>
     <param name="rate" value="$(arg rate)"/>
     <param name="noise" value="$(arg noise)"/>
@@ -35,11 +44,13 @@
 
   <node if="$(arg perception)" pkg="pr2_perception" type="perception_node" name="perception_node" output="screen"
         required="true">
-    <rosparam command="load" file="$(find pr2_perception)/config/perception.yaml"/>
+    <rosparam command="load" file="$(arg perception_config)"/>
     <param name="model_path" value="$(arg model)"/>
     <param name="backend" value="$(arg backend)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
     <param name="execute" value="$(arg execute)"/>
     <param name="min_confidence" value="$(arg min_confidence)"/>
   </node>
+
+  <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find pr2_perception)/config/pr2_perception.rviz"/>
 </launch>
