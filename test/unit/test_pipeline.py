@@ -281,3 +281,34 @@ def test_passthrough_limits_are_inclusive_and_drop_nan(first):
                               & (pts[:, 2] <= np.float32(1.1)) & (pts[:, 1] >= -0.5) & (pts[:, 1] <= 0.5))
     np.testing.assert_array_equal(np.sort(kept), expected)
     assert {1, 2} <= set(kept.tolist()) and not {0, 3, 4} & set(kept.tolist())
+
+
+def test_clusters_that_cannot_be_objects_are_dropped():
+    """A strip below the table plane (its front edge) and a box cut by the crop's y limit are no objects; a box
+    standing on the table is one."""
+    rng = np.random.default_rng(4)
+
+    def slab(x, y, z, n):
+        return np.column_stack([rng.uniform(*x, n), rng.uniform(*y, n), rng.uniform(*z, n)])
+    table = slab((0.35, 0.85), (-0.45, 0.45), (0.6095, 0.6105), 60_000)
+    strip = slab((0.33, 0.34), (-0.45, 0.45), (0.601, 0.604), 3_000)       # the front edge, under the top
+    box = slab((0.55, 0.62), (0.0, 0.07), (0.62, 0.70), 6_000)             # an object
+    rim = slab((0.30, 0.60), (0.48, 0.52), (0.62, 0.80), 6_000)            # a dropbox wall through the crop side
+    pts = np.vstack([table, strip, box, rim]).astype(np.float32)
+    tight = {"plane": {"distance_threshold_m": 0.005}}   # so the strip, 6-9 mm under the top, is no table inlier
+    result = PerceptionPipeline(PipelineConfig.from_dict(tight), backend="auto").run(pts)
+    assert len(result.clusters) == 1
+    assert 0.55 < result.centroids()[0][0] < 0.62 and 0.0 < result.centroids()[0][1] < 0.07
+    reasons = sorted(why for why, _ in result.dropped)
+    assert len(reasons) == 2 and "cut by the crop's y limits" in reasons and reasons[1].startswith("too flat")
+    off = PipelineConfig.from_dict(dict(tight, object_filter={"enabled": False}))
+    assert len(PerceptionPipeline(off, backend="auto").run(pts).clusters) == 3
+
+
+@pytest.mark.parametrize("points_per_voxel, expected", [(2, 2), (4, 2), (6, 3), (9, 3)])
+def test_the_voxel_minimum_follows_the_density(points_per_voxel, expected):
+    pipe = PerceptionPipeline(PipelineConfig(), backend="auto")
+    counts = np.concatenate([np.full(900, points_per_voxel), np.ones(300, dtype=int)])   # surfaces + lone noise
+    assert pipe._voxel_minimum(counts) == expected
+    fixed = PerceptionPipeline(PipelineConfig.from_dict({"voxel_grid": {"density_adaptive": False}}))
+    assert fixed._voxel_minimum(counts) == 3

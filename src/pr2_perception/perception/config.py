@@ -39,6 +39,11 @@ class VoxelGridConfig(_Config):
     enabled: bool = spec(True, doc="voxel-grid downsampling on")
     leaf_size_m: float = spec(0.01, gt=0, doc="voxel edge (m)")
     min_points_per_voxel: int = spec(3, ge=1, doc="voxels with fewer points are dropped (sensor noise)")
+    # a sparser cloud (a lower camera resolution, a farther table) has fewer points per surface voxel, while the
+    # noise stays one point per voxel: the minimum follows the cloud, min(min_points_per_voxel, max(2, the median
+    # count of the voxels holding 2 or more points, halved)) (measured, scene 3: that median is 8 at 640x480,
+    # 17 at 1024x576, 2 at 320x240, where a fixed minimum of 3 deletes most surfaces)
+    density_adaptive: bool = spec(True, doc="lower the per-voxel minimum for sparse clouds (never below 2)")
 
 
 @dataclass(frozen=True)
@@ -72,6 +77,16 @@ class ClusteringConfig(_Config):
 
 
 @dataclass(frozen=True)
+class ObjectFilterConfig(_Config):
+    """Clusters that cannot be objects on the table: too flat (their top within min_height_m of the table plane,
+    or below it: the table's front edge, a sheet of noise) or cut by the crop box's sides (a side table, a dropbox
+    rim, whatever the crop slices through): dropped."""
+    enabled: bool = spec(True, doc="drop clusters that cannot be objects on the table")
+    min_height_m: float = spec(0.015, ge=0, doc="a cluster's top must rise this far above the table plane (m)")
+    clip_margin_m: float = spec(0.005, ge=0, doc="a cluster this close to an x or y crop limit is cut by it (m)")
+
+
+@dataclass(frozen=True)
 class PipelineConfig(_Config):
     backend: str = spec("auto", choices=BACKENDS, doc="auto (python-pcl when importable, else Open3D), pcl, open3d")
     # order of the filter stages; plane segmentation and clustering always follow
@@ -82,6 +97,7 @@ class PipelineConfig(_Config):
         PassthroughLimit("z", 0.6, 1.1), PassthroughLimit("y", -0.5, 0.5))
     plane: PlaneConfig = PlaneConfig()
     clustering: ClusteringConfig = ClusteringConfig()
+    object_filter: ObjectFilterConfig = ObjectFilterConfig()
     # a larger cloud is refused with a reason instead of stalling the caller
     max_input_points: int = spec(5_000_000, ge=1, doc="larger clouds are refused")
 
@@ -118,7 +134,7 @@ _NO_LIMIT_M = 10.0                      # the bounds shown for an axis without a
 
 def _sections():
     return {"outlier_removal": OutlierRemovalConfig, "voxel_grid": VoxelGridConfig, "plane": PlaneConfig,
-            "clustering": ClusteringConfig}
+            "clustering": ClusteringConfig, "object_filter": ObjectFilterConfig}
 
 
 def flat_parameters():
@@ -189,10 +205,11 @@ def from_flat(flat: dict) -> PipelineConfig:
 def _flat_name(message, axes):
     """A nested key in a message as its flat name: 'voxel_grid.leaf_size_m = ...' -> 'voxel_grid_leaf_size_m = ...',
     'passthrough[1].min_m' -> 'passthrough_<the second enabled axis>_min_m'."""
-    message = re.sub(r"\b(outlier_removal|voxel_grid|plane|clustering)\.", r"\1_", message)
+    message = re.sub(r"\b(outlier_removal|voxel_grid|plane|clustering|object_filter)\.", r"\1_", message)
     message = re.sub(r"^filter_order\b", "filter_stages", message)
     return re.sub(r"passthrough\[(\d+)\]\.", lambda m: f"passthrough_{axes[int(m.group(1))]}_", message)
 
 
 __all__ = ["PipelineConfig", "OutlierRemovalConfig", "VoxelGridConfig", "PassthroughLimit", "PlaneConfig",
-           "ClusteringConfig", "ConfigError", "FILTER_STAGES", "BACKENDS", "flat_parameters", "to_flat", "from_flat"]
+           "ClusteringConfig", "ObjectFilterConfig", "ConfigError", "FILTER_STAGES", "BACKENDS", "flat_parameters",
+           "to_flat", "from_flat"]

@@ -23,6 +23,7 @@ from .voxels import voxel_grid
 # stage name in result.stages/timings for each filter (the seed's topic names without "pcl_")
 STAGE_NAMES = {"outlier_removal": "noise_filtered", "voxel_grid": "downsampled", "passthrough": "passthrough"}
 _EMPTY = np.empty((0, 4), dtype=np.float32)
+AXES = {"x": 0, "y": 1, "z": 2}
 
 
 @dataclass
@@ -38,6 +39,7 @@ class PipelineResult:
     stages: Dict[str, np.ndarray] = field(default_factory=dict)
     timings: Dict[str, float] = field(default_factory=dict)
     reason: Optional[str] = None                                     # why the result is empty or partial
+    dropped: List[tuple] = field(default_factory=list)               # (why, size) of clusters that are no objects
 
     @property
     def ok(self):
@@ -167,11 +169,19 @@ class PerceptionPipeline:
         # one member per voxel (any one: numpy keeps the last write) carries colour and ground truth
         member = np.empty(n_voxels, dtype=np.int64)
         member[voxels.point_voxel] = np.arange(len(cloud))
-        keep = counts >= cfg.min_points_per_voxel
+        keep = counts >= self._voxel_minimum(counts)
         out = np.empty((int(keep.sum()), 4), dtype=np.float32)
         out[:, :3] = voxels.centroids[keep]
         out[:, 3] = cloud[member[keep], 3]
         return out, source[member[keep]], _renumber(keep)[voxels.point_voxel]
+
+    def _voxel_minimum(self, counts):
+        """The per-voxel point minimum for this cloud (see VoxelGridConfig.density_adaptive)."""
+        cfg = self.config.voxel_grid
+        surface = counts[counts >= 2]   # lone points are the noise: their count says nothing of the density
+        if not cfg.density_adaptive or cfg.min_points_per_voxel <= 2 or not len(surface):
+            return cfg.min_points_per_voxel
+        return min(cfg.min_points_per_voxel, max(2, int(np.median(surface)) // 2))
 
     def _outlier_removal(self, cloud, source):
         cfg = self.config.outlier_removal
@@ -202,6 +212,7 @@ class PerceptionPipeline:
         cfg = self.config.clustering
         clusters = euclidean_clusters(
             result.objects, cfg.cluster_tolerance_m, cfg.min_cluster_size, cfg.max_cluster_size)
+        clusters, result.dropped = self._objects_only(result.objects, clusters, result.plane)
         result.clusters = [result.objects[idx] for idx in clusters]
         result.cluster_sources = [objects_source[idx] for idx in clusters]
         result.stages["cluster"] = np.vstack(result.clusters) if clusters else _EMPTY
@@ -212,6 +223,34 @@ class PerceptionPipeline:
         result.cluster_members = [full_source[m] for m in members]
         result.full_clusters = [full[m] for m in members]
         result.timings["clustering"] = time.perf_counter() - tick
+
+
+    def _objects_only(self, objects, clusters, plane):
+        """(the clusters that can be objects, [(why a cluster was dropped, its size)]), see ObjectFilterConfig."""
+        cfg = self.config.object_filter
+        if not cfg.enabled:
+            return clusters, []
+        if plane is not None:
+            up = plane if plane[2] >= 0 else -plane               # heights above the table, not below it
+            height = objects[:, :3].astype(np.float64) @ up[:3] + up[3]
+        sides = [limit for limit in self.config.passthrough if limit.axis != "z"]
+        kept, dropped = [], []
+        for idx in clusters:
+            why = None
+            if plane is not None:
+                top = float(np.percentile(height[idx], 98))
+                if top < cfg.min_height_m:
+                    why = f"too flat: its top is {top * 1000:.0f} mm above the table plane"
+            for limit in sides:
+                values = objects[idx, AXES[limit.axis]]
+                if why is None and (values.min() <= limit.min_m + cfg.clip_margin_m
+                                    or values.max() >= limit.max_m - cfg.clip_margin_m):
+                    why = f"cut by the crop's {limit.axis} limits"
+            if why is None:
+                kept.append(idx)
+            else:
+                dropped.append((why, len(idx)))
+        return kept, dropped
 
 
 def _expand_clusters(clusters, object_rows, n_current, owner):

@@ -1,0 +1,91 @@
+"""Score a Recognition against the simulator's per-point truth (benchmarks and tests only, never the perception path).
+
+Each cluster's truth is the body most of its full-resolution points came from. An object is visible when the
+clean camera frame shows at least `min_visible_points` of it; a visible trained object is labelled when exactly one
+cluster is mostly that object and carries its name. A wrong label is a cluster named X that is mostly something
+else; an extra cluster is one that is mostly no object at all (table, robot, noise); a distractor (an object the
+classifier was never trained on) is accepted when its cluster carries any name but unknown.
+"""
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from ..labels import UNKNOWN_LABEL
+
+
+@dataclass
+class RecognitionScore:
+    visible: List[str] = field(default_factory=list)          # trained objects the camera sees
+    labelled: List[str] = field(default_factory=list)         # ... found as one cluster with their name
+    missing: List[str] = field(default_factory=list)          # ... not labelled (merged, unknown, split, lost)
+    wrong: List[tuple] = field(default_factory=list)          # (label given, object it is mostly)
+    extra: int = 0                                            # clusters that are mostly no object
+    distractors_accepted: List[tuple] = field(default_factory=list)   # (distractor, label given)
+    distractors_seen: int = 0
+    centroid_errors_m: Dict[str, float] = field(default_factory=dict)
+
+    def merge(self, other: "RecognitionScore"):
+        for name in ("visible", "labelled", "missing", "wrong", "distractors_accepted"):
+            getattr(self, name).extend(getattr(other, name))
+        self.extra += other.extra
+        self.distractors_seen += other.distractors_seen
+        self.centroid_errors_m.update({f"{len(self.centroid_errors_m)}:{k}": v
+                                       for k, v in other.centroid_errors_m.items()})
+        return self
+
+
+def visible_objects(clean_frame, body_names, names, min_visible_points=30, crop=None):
+    """name -> (visible surface centroid (3,), point count) of each named object seen in a noise-free frame;
+    crop(points) -> mask limits it to what the pipeline's crop keeps."""
+    points, body = clean_frame.points, clean_frame.body
+    if crop is not None:
+        keep = crop(points)
+        points, body = points[keep], body[keep]
+    by_name = {v: k for k, v in body_names.items()}
+    out = {}
+    for name in names:
+        mask = body == by_name.get(name, -999)
+        if int(mask.sum()) >= min_visible_points:
+            out[name] = (points[mask, :3].astype(np.float64).mean(axis=0), int(mask.sum()))
+    return out
+
+
+def score_recognition(recognition, point_body, body_names, visible, distractors=(), trained=None) -> RecognitionScore:
+    """recognition: what ObjectRecognizer returned for the noisy frame whose per-point body ids are point_body;
+    visible: visible_objects() of the same scene; trained: the classifier's classes (others are distractors)."""
+    score = RecognitionScore()
+    members = recognition.pipeline.cluster_members if recognition.pipeline else []
+    truth_of_cluster: List[Optional[str]] = []
+    for member in members:
+        bodies, counts = np.unique(point_body[member], return_counts=True)
+        body = int(bodies[int(np.argmax(counts))])
+        truth_of_cluster.append(body_names.get(body))
+    distractors = set(distractors)
+    if trained is not None:
+        distractors |= {n for n in visible if n not in set(trained)}
+    for obj, truth in zip(recognition.objects, truth_of_cluster):
+        if truth is None or truth not in visible:
+            if truth not in distractors:
+                score.extra += 1
+            continue
+        if truth in distractors:
+            if obj.label != UNKNOWN_LABEL:
+                score.distractors_accepted.append((truth, obj.label))
+        elif obj.label not in (UNKNOWN_LABEL, truth):
+            score.wrong.append((obj.label, truth))
+    score.distractors_seen = len(distractors & set(visible))
+    for name, (centroid, _) in visible.items():
+        if name in distractors:
+            continue
+        score.visible.append(name)
+        hits = [o for o, t in zip(recognition.objects, truth_of_cluster) if t == name and o.label == name]
+        if len(hits) == 1:
+            score.labelled.append(name)
+            score.centroid_errors_m[name] = float(np.linalg.norm(np.asarray(hits[0].centroid) - centroid))
+        else:
+            score.missing.append(name)
+    return score
+
+
+__all__ = ["RecognitionScore", "visible_objects", "score_recognition"]
