@@ -38,7 +38,7 @@ from pr2_perception.sim.camera_config import CameraConfig  # noqa: E402
 from pr2_perception.sim.world import Simulator  # noqa: E402
 
 STAGES = ("convert", "passthrough", "downsampled", "noise_filtered", "plane", "clustering", "features", "classify",
-          "messages")
+          "splitting", "messages")
 RESOLUTIONS = ((640, 480), (1024, 576))
 SCALING = ((400, 240), (640, 480), (1024, 576), (1440, 864))
 

@@ -4,7 +4,8 @@ object partly hidden behind another and, optionally, distractor models the class
 
     source tools/env.sh
     OMP_NUM_THREADS=1 python3 bench/clutter_bench.py [--layouts 30] [--gaps 0,0.005,0.01,0.02,0.05]
-        [--distractors mug,can] [--backends pcl,open3d] [--width 640 --height 480] [--png results/clutter.png]
+        [--distractors soda_can,mug,tea_box --distractors-per-layout 1] [--backends pcl,open3d]
+        [--width 640 --height 480] [--png results/clutter.png]
 
 For each gap and backend: trained objects visible in the camera, labelled (exactly one cluster, mostly that object,
 with its name), wrong labels, missing, extra clusters (mostly table, robot or noise), distractors accepted (given any
@@ -50,6 +51,7 @@ def run(args):
     recognizers = {b: ObjectRecognizer(PerceptionPipeline(config, backend=b), classifier, args.min_confidence)
                    for b in backends}
     distractors = [d for d in args.distractors.split(",") if d]
+    per_layout = min(args.distractors_per_layout, len(distractors))
     camera = CameraConfig(width=args.width, height=args.height)
     rows = {}
     for gap in [float(g) for g in args.gaps.split(",")]:
@@ -57,7 +59,8 @@ def run(args):
         seconds = {b: [] for b in backends}
         for seed in range(args.layouts):
             try:
-                layout = clutter_layout(seed, gap, trained, n_objects=args.objects, distractors=distractors,
+                chosen = [distractors[i] for i in np.random.default_rng([seed, 7]).permutation(len(distractors))]
+                layout = clutter_layout(seed, gap, trained, n_objects=args.objects, distractors=chosen[:per_layout],
                                         occluders=args.occluders)
             except SceneError as exc:
                 print(f"  gap {gap}: seed {seed} skipped: {exc}", file=sys.stderr)
@@ -121,7 +124,9 @@ def main(argv=None):
     parser.add_argument("--gaps", default="0,0.005,0.01,0.02,0.05", help="metres, comma-separated")
     parser.add_argument("--objects", type=int, default=5, help="trained objects per layout (default %(default)s)")
     parser.add_argument("--occluders", type=int, default=1, help="objects moved to hide another (default 1)")
-    parser.add_argument("--distractors", default="", help="untrained models to add, comma-separated")
+    parser.add_argument("--distractors", default="soda_can,mug,tea_box",
+                        help="untrained models to draw from, comma-separated (default %(default)s; '' for none)")
+    parser.add_argument("--distractors-per-layout", type=int, default=1, help="drawn per layout (default 1)")
     parser.add_argument("--models-dir", action="append", default=[])
     parser.add_argument("--backends", default="", help="comma-separated (default: every available one)")
     parser.add_argument("--width", type=int, default=640)

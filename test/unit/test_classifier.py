@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pr2_perception.labels import UNKNOWN_LABEL
-from pr2_perception.perception.classifier import ClassifierError, ObjectClassifier
+from pr2_perception.perception.classifier import ClassifierError, ObjectClassifier, histogram_width, sqrt_histograms
 from pr2_perception.perception.config import ConfigError
 
 from conftest import SMALL_CONFIG, blobs
@@ -60,12 +60,28 @@ def test_training_set_and_hyper_parameter_checks():
         ObjectClassifier(SMALL_CONFIG).fit(np.where(X > 2.5, np.nan, X), y)
     # the estimator contract: parameters are checked at fit, not in __init__
     for params, message in (({"kernel": "cubic"}, "kernel"), ({"random_state": None}, "random_state"),
-                            ({"class_weight": {1: 2.0}}, "JSON")):
+                            ({"class_weight": {1: 2.0}}, "JSON"), ({"histogram_map": "log"}, "histogram_map")):
         unfitted = ObjectClassifier(SMALL_CONFIG, **params)
         with pytest.raises(ConfigError, match=message):
             unfitted.fit(X, y)
     with pytest.raises(ClassifierError, match="not fitted"):
         ObjectClassifier(SMALL_CONFIG).predict(X)
+
+
+def test_histogram_map_takes_square_roots_of_the_bins_only(tabletop_set):
+    X, y, config = tabletop_set
+    width = histogram_width(config)
+    assert width == 3 * config.color_bins + 3 * config.normal_bins == X.shape[1] - 6   # then the 6 shape values
+    mapped = sqrt_histograms(X, width)
+    np.testing.assert_array_equal(mapped[:, :width], np.sqrt(X[:, :width]))
+    np.testing.assert_array_equal(mapped[:, width:], X[:, width:])                    # metres left as they are
+    assert mapped is not X and not np.shares_memory(mapped, X)
+    sqrt = ObjectClassifier(config).fit(X, y)
+    raw = ObjectClassifier(config, histogram_map="none").fit(X, y)
+    assert [name for name, _ in sqrt.pipeline_.steps] == ["map", "scale", "svc"]
+    assert [name for name, _ in raw.pipeline_.steps] == ["scale", "svc"]             # the seed's pipeline
+    np.testing.assert_allclose(sqrt.pipeline_.named_steps["scale"].mean_[:width], np.sqrt(X[:, :width]).mean(0))
+    assert (sqrt.predict(X) == y).all() and (raw.predict(X) == y).all()
 
 
 def test_estimator_contract():
@@ -75,12 +91,31 @@ def test_estimator_contract():
     X, y = blobs()
     classifier = ObjectClassifier(SMALL_CONFIG, kernel="rbf", C=2, gamma=0.5)
     assert classifier.get_params() == {"feature_config": SMALL_CONFIG, "kernel": "rbf", "C": 2, "gamma": 0.5,
-                                       "class_weight": None, "random_state": 0}
+                                       "class_weight": None, "random_state": 0, "novelty_margin": 1.5,
+                                       "size_ratio": 1.1, "size_margin_m": 0.01, "histogram_map": "sqrt"}
     assert ObjectClassifier().kernel == "linear"  # one default kernel, the one train_svm.py uses
     copy = clone(classifier).set_params(C=4.0)
     assert copy.C == 4.0 and classifier.C == 2 and copy.kernel == "rbf"
-    learned = ("pipeline_", "classes_", "training_X_", "training_y_")
+    learned = ("pipeline_", "classes_", "training_X_", "training_y_", "class_trees_", "novelty_threshold_")
     assert not any(hasattr(classifier, name) for name in learned)
     assert classifier.fit(X, y) is classifier
     assert all(hasattr(classifier, name) for name in learned)
     assert not any(hasattr(copy, name) for name in learned)
+
+
+def test_novel_clusters_are_told_from_known_ones(trained, tabletop_set):
+    """The training clusters are not novel; clusters far from every sample of their predicted class (the training
+    set's own features moved by 3 standard deviations) are, and so is one bigger than its class ever was."""
+    X, y, config = tabletop_set
+    labels = trained.predict(X)
+    assert trained.novel(X, labels).mean() < 0.02
+    far = X + 3 * trained.pipeline_.named_steps["scale"].scale_
+    far[:, -6:] = X[:, -6:]                                                      # same sizes: only unlike
+    assert trained.novel(far, trained.predict(far)).mean() > 0.9
+    big = X.copy()
+    big[:, -6] = trained.max_extents_[labels[0]][0] * 1.5 + 0.05                  # the major extent: a merge
+    assert trained.novel(big[:1], labels[:1]).all()
+    rejected, confidence = trained.predict_with_confidence(far, reject_novel=True)
+    assert (rejected == UNKNOWN_LABEL).mean() > 0.9 and (confidence[rejected == UNKNOWN_LABEL] == 0).all()
+    off = ObjectClassifier(config, novelty_margin=0, size_ratio=0).fit(X, y)
+    assert not off.novel(far, off.predict(far)).any()

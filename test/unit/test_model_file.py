@@ -94,6 +94,26 @@ def _rewrite(path, arrays, update_sidecar=True, **sidecar_changes):
     sidecar_path(path).write_text(json.dumps(sidecar))
 
 
+def test_files_older_than_histogram_map_load_as_raw_histograms(tmp_path):
+    """A model file written before histogram_map existed was trained on raw bins: it loads as "none" and still
+    reproduces its probes; the same file claiming nothing while trained on square roots does not."""
+    X, y = blobs()
+    for trained_with, loads in (("none", True), ("sqrt", False)):
+        path = tmp_path / f"{trained_with}.npz"
+        save_model(path, ObjectClassifier(SMALL_CONFIG, histogram_map=trained_with).fit(X, y))
+        arrays = _arrays(path)
+        meta = json.loads(str(arrays["meta_json"]))
+        del meta["hyper_parameters"]["histogram_map"]
+        arrays["meta_json"] = np.array(json.dumps(meta))
+        hyper_parameters = dict(meta["hyper_parameters"])
+        _rewrite(path, arrays, hyper_parameters=hyper_parameters)
+        if loads:
+            assert load_model(path).hyper_parameters["histogram_map"] == "none"
+        else:
+            with pytest.raises(ModelFileError, match="reproduce|probe"):
+                load_model(path)
+
+
 def test_small_model_loads(saved_small):
     path, classifier, X = saved_small
     loaded = load_model(path, SMALL_CONFIG)

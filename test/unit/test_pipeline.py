@@ -309,6 +309,6 @@ def test_clusters_that_cannot_be_objects_are_dropped():
 def test_the_voxel_minimum_follows_the_density(points_per_voxel, expected):
     pipe = PerceptionPipeline(PipelineConfig(), backend="auto")
     counts = np.concatenate([np.full(900, points_per_voxel), np.ones(300, dtype=int)])   # surfaces + lone noise
-    assert pipe._voxel_minimum(counts) == expected
+    assert pipe.voxel_minimum(counts) == expected
     fixed = PerceptionPipeline(PipelineConfig.from_dict({"voxel_grid": {"density_adaptive": False}}))
-    assert fixed._voxel_minimum(counts) == 3
+    assert fixed.voxel_minimum(counts) == 3

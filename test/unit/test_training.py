@@ -19,7 +19,8 @@ from pr2_perception.cli import feature_capture, train_svm
 from pr2_perception.manipulation.pick_list import PickListError
 from pr2_perception.perception.classifier import DEFAULT_KERNEL
 from pr2_perception.sim.models import ModelError
-from pr2_perception.training.capture import CaptureSettings, attempt_seed, capture_training_set, read_model_names
+from pr2_perception.training.capture import (CaptureSettings, attempt_seed, capture_training_set, partial_view,
+                                             read_model_names)
 from pr2_perception.training.samples import SampleExtractor, training_pipeline_config
 from pr2_perception.training.training_set import TrainingSet, TrainingSetError
 
@@ -61,6 +62,38 @@ def test_same_seed_same_set_and_jobs_do_not_matter(tiny_set):
     assert all(np.array_equal(a, b) for a, b in zip(parallel.clusters, tiny_set.clusters))
     other = capture_training_set(dataclasses.replace(SETTINGS, seed=6), jobs=1, progress=False)
     assert not np.array_equal(other.features, tiny_set.features)
+
+
+def test_partial_views_hide_the_bottom_or_one_side():
+    """A partial view keeps the points on one side of a cut: the top (an object in front hides the bottom) or one
+    side, keeping 40-85% of the points; None when fewer than min_points would be left."""
+    rng = np.random.default_rng(0)
+    grid = np.stack(np.meshgrid(np.arange(10), np.arange(10), np.arange(10), indexing="ij"), -1).reshape(-1, 3)
+    cluster = np.hstack([grid * 0.01, np.zeros((1000, 1))]).astype(np.float32)
+    kinds = set()
+    for _ in range(40):
+        view = partial_view(cluster, rng)
+        assert 0.3 * len(cluster) <= len(view) <= 0.9 * len(cluster)
+        rows = {tuple(r) for r in view.tolist()}
+        assert rows <= {tuple(r) for r in cluster.tolist()}          # points kept as they were, none added
+        hidden = cluster[[tuple(r) not in rows for r in cluster.tolist()]]
+        if view[:, 2].min() > hidden[:, 2].max():
+            kinds.add("bottom hidden")
+        else:
+            kinds.add("side hidden")
+    assert kinds == {"bottom hidden", "side hidden"}
+    assert partial_view(cluster[:10], rng, min_points=10) is None
+
+
+def test_partial_views_are_flagged_and_a_share_of_the_captures():
+    settings = dataclasses.replace(SETTINGS, captures=10, partial_fraction=0.5, models=("soap",))
+    captured = capture_training_set(settings, jobs=1, progress=False)
+    assert 2 <= captured.partial.sum() <= 8                     # 50%, of 10 draws
+    full = capture_training_set(dataclasses.replace(settings, partial_fraction=0.0), jobs=1, progress=False)
+    assert not full.partial.any()
+    # a partly hidden view has fewer points than the full view of the same capture would
+    sizes = np.array([len(c) for c in captured.clusters])
+    assert np.median(sizes[captured.partial]) < np.median(sizes[~captured.partial])
 
 
 def test_attempt_seeds_depend_on_model_capture_and_attempt_only():
@@ -172,7 +205,23 @@ def test_save_load_round_trip_without_pickle(tiny_set, tmp_path):
     assert loaded.feature_config == tiny_set.feature_config and loaded.models == list(MODELS)
     assert loaded.settings == tiny_set.settings and loaded.seed == 5
     assert all(np.array_equal(a, b) for a, b in zip(loaded.clusters, tiny_set.clusters))
+    np.testing.assert_array_equal(loaded.partial, tiny_set.partial)
     assert sorted(p.name for p in path.parent.iterdir()) == ["training_set.npz"]  # no temp file left
+
+
+def test_version_1_files_load_as_full_views(tiny_set, tmp_path):
+    arrays = tiny_set.arrays()
+    del arrays["partial"]
+    arrays["format_version"] = np.array(1, dtype=np.int64)
+    np.savez(tmp_path / "v1.npz", **arrays)
+    loaded = TrainingSet.load(tmp_path / "v1.npz")
+    assert loaded.partial.tolist() == [False] * len(tiny_set)
+    np.savez(tmp_path / "v3.npz", **dict(tiny_set.arrays(), format_version=np.array(3, dtype=np.int64)))
+    with pytest.raises(TrainingSetError, match="version 3, expected"):
+        TrainingSet.load(tmp_path / "v3.npz")
+    np.savez(tmp_path / "short.npz", **dict(tiny_set.arrays(), partial=np.zeros(2, dtype=bool)))
+    with pytest.raises(TrainingSetError, match="2 partial-view flags for 6 labels"):
+        TrainingSet.load(tmp_path / "short.npz")
 
 
 def test_interrupted_write_leaves_the_old_file_and_no_partial_one(tiny_set, tmp_path, monkeypatch):
@@ -248,7 +297,7 @@ def test_capture_and_train_round_trip(tmp_path, capsys):
     assert train_svm.main(["--training-set", str(training_set), "--out", str(model), "--folds", "3"]) == 0
     report = capsys.readouterr().out
     for row in ("Features in Training Set         | 6", "Invalid Features in Training Set | 0", "Scores",
-                "Accuracy", "Accuracy Score"):
+                "Accuracy", "Accuracy Score", "Held-out Full Views", "Held-out Partial Views"):
         assert row in report
     assert sorted(p.name for p in model.parent.iterdir()) == [
         "model.json", "model.npz", "model_confusion.png", "model_confusion_normalised.png"]
@@ -279,6 +328,13 @@ def test_train_with_other_features_and_search(tiny_set, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "rank" in out and "best: kernel" in out
     assert load_model(model).features_.normal_bins == 32
+
+
+def test_held_out_view_accuracy_counts_each_kind_of_view():
+    accuracy = train_svm.held_out_view_accuracy(["a", "a", "b", "b", "b"], ["a", "b", "b", "a", "b"],
+                                                [False, True, False, True, True])
+    assert accuracy == {"full": (2, 2), "partial": (1, 3)}
+    assert train_svm.held_out_view_accuracy(["a"], ["a"], [False])["partial"] == (0, 0)
 
 
 def test_command_line_errors(tmp_path, capsys):

@@ -32,6 +32,9 @@ def build_parser():
     parser.add_argument("--max-tries", type=int, default=DEFAULT_MAX_TRIES,
                         help="attempts per capture before giving it up (default %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="in-process: orientations and noise (default 0)")
+    parser.add_argument("--partial-fraction", type=float, default=CaptureSettings.partial_fraction,
+                        help="share of captures that are partly hidden views: the bottom or one side of the object "
+                             "cut away, as an object in front leaves it (default %(default)s)")
     parser.add_argument("--out", default=str(default_out),
                         help="training set to write (.npz; default %(default)s)")
     parser.add_argument("--in-process", action="store_true", help="capture with a pybullet simulator in this "
@@ -52,7 +55,8 @@ def settings_from_args(args) -> CaptureSettings:
     models = read_model_names(args.models or [str(config_path("pick_list_3.yaml"))])
     pipeline = PipelineConfig.from_yaml(args.pipeline_config or config_path("perception.yaml"))
     return CaptureSettings(models=tuple(models), captures=args.captures, max_tries=args.max_tries, seed=args.seed,
-                           models_dirs=tuple(args.models_dir), pipeline_config=pipeline,
+                           partial_fraction=args.partial_fraction, models_dirs=tuple(args.models_dir),
+                           pipeline_config=pipeline,
                            feature_config=feature_config_from_args(args, DEFAULT_FEATURES))
 
 
@@ -83,7 +87,8 @@ def main(argv: Optional[Sequence[str]] = None):
     print(f"{'model':<16}{'samples':>8}{'invalid':>9}{'failed':>8}")
     for model, n, bad, failed in training_set.summary_rows():
         print(f"{model:<16}{n:>8}{bad:>9}{failed:>8}")
-    print(f"{len(training_set)} samples of {len(settings.models)} models in {elapsed:.1f} s "
+    print(f"{len(training_set)} samples of {len(settings.models)} models ({int(training_set.partial.sum())} "
+          f"partly hidden views) in {elapsed:.1f} s "
           f"({len(training_set) / max(elapsed, 1e-9):.1f} samples/s, jobs {args.jobs}); "
           f"{training_set.feature_config.n_features} features each -> {path}")
     empty = [m for m, n, _, _ in training_set.summary_rows() if n == 0]

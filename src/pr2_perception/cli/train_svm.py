@@ -9,7 +9,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from ..perception.classifier import DEFAULT_C, DEFAULT_GAMMA, DEFAULT_KERNEL, KERNELS, ObjectClassifier
+from ..perception.classifier import (DEFAULT_C, DEFAULT_GAMMA, DEFAULT_HISTOGRAM_MAP, DEFAULT_KERNEL, HISTOGRAM_MAPS,
+                                     KERNELS, ObjectClassifier)
 from ..perception.config import ConfigError
 from ..perception.model_file import save_model
 from ..resources import results_dir
@@ -38,6 +39,9 @@ def build_parser():
                         help="SVM kernel (default %(default)s)")
     parser.add_argument("--C", type=float, default=DEFAULT_C, help="SVM C (default %(default)s)")
     parser.add_argument("--gamma", default=DEFAULT_GAMMA, help="rbf/poly/sigmoid gamma: scale, auto or a number")
+    parser.add_argument("--histogram-map", default=DEFAULT_HISTOGRAM_MAP, choices=HISTOGRAM_MAPS,
+                        help="sqrt: the SVM sees the square roots of the histogram bins (Hellinger); none: the raw "
+                             "bins, as the seed (default %(default)s)")
     parser.add_argument("--folds", type=int, default=5, help="cross-validation folds (default %(default)s)")
     parser.add_argument("--cv-seed", type=int, default=0, help="fold shuffling seed (default %(default)s)")
     parser.add_argument("--no-plots", action="store_true", help="do not write the confusion-matrix PNGs")
@@ -87,13 +91,14 @@ def _train(args):
     keep = valid_rows(training_set)
     X, y = training_set.features[keep], training_set.labels[keep]
     try:
-        classifier = ObjectClassifier(config, kernel=kernel, C=C, gamma=gamma)
+        classifier = ObjectClassifier(config, kernel=kernel, C=C, gamma=gamma, histogram_map=args.histogram_map)
         scores = classifier.cross_validate(X, y, folds=args.folds, seed=args.cv_seed)
         matrices = classifier.confusion_matrices(X, y, folds=args.folds, seed=args.cv_seed)
         classifier.fit(X, y)
     except ValueError as exc:  # too few samples or classes, bad hyper-parameter
         raise ConfigError(str(exc)) from None
     accuracy_score = float(np.trace(matrices.counts)) / max(int(matrices.counts.sum()), 1)
+    view_accuracy = held_out_view_accuracy(y, matrices.predicted, training_set.partial[keep])
     save_model(args.out, classifier, {"folds": int(args.folds), "seed": int(args.cv_seed),
                                       "scores": [float(s) for s in scores]})
     plots = []
@@ -103,11 +108,26 @@ def _train(args):
                                     "Confusion matrix, without normalization", "d"))
         plots.append(plot_confusion(normalised_png, matrices.labels, matrices.normalised,
                                     "Normalized confusion matrix", ".2f"))
-    _report(training_set, keep, classifier, scores, accuracy_score, args, plots, time.perf_counter() - started)
+    _report(training_set, keep, classifier, scores, accuracy_score, view_accuracy, args, plots,
+            time.perf_counter() - started)
     return 0
 
 
-def _report(training_set, keep, classifier, scores, accuracy_score, args, plots, elapsed):
+def held_out_view_accuracy(labels, predicted, partial):
+    """{"full": (correct, n), "partial": (correct, n)} of the cross-validated predictions: each sample is labelled
+    by a model fitted without it, so the partial views' figure is accuracy on held-out partly hidden views."""
+    right = np.asarray(labels) == np.asarray(predicted)
+    partial = np.asarray(partial, dtype=bool)
+    return {"full": (int(right[~partial].sum()), int((~partial).sum())),
+            "partial": (int(right[partial].sum()), int(partial.sum()))}
+
+
+def _fraction(pair):
+    correct, n = pair
+    return f"{correct / n:.3f} ({correct}/{n})" if n else "none in the training set"
+
+
+def _report(training_set, keep, classifier, scores, accuracy_score, view_accuracy, args, plots, elapsed):
     config, hp = classifier.features_, classifier.hyper_parameters
     rows = [
         ("Features in Training Set", f"{len(training_set)}"),
@@ -115,7 +135,10 @@ def _report(training_set, keep, classifier, scores, accuracy_score, args, plots,
         ("Scores", "[" + " ".join(f"{s:.3f}" for s in scores) + "]"),
         ("Accuracy", f"{scores.mean():.3f} (+/- {2 * scores.std():.3f})"),
         ("Accuracy Score", f"{accuracy_score:.3f}"),
-        ("SVM", f"{hp['kernel']}, C {hp['C']:g}" + (f", gamma {hp['gamma']}" if hp["kernel"] != "linear" else "")),
+        ("Held-out Full Views", _fraction(view_accuracy["full"])),
+        ("Held-out Partial Views", _fraction(view_accuracy["partial"])),
+        ("SVM", f"{hp['kernel']}, C {hp['C']:g}" + (f", gamma {hp['gamma']}" if hp["kernel"] != "linear" else "")
+         + f", histogram map {hp['histogram_map']}"),
         ("Features", f"{config.n_features}: {'HSV' if config.using_hsv else 'RGB'} {config.color_bins} bins, "
                      f"normals {config.normal_bins} bins, shape {'on' if config.include_shape else 'off'}"),
     ]

@@ -55,9 +55,8 @@ def score_recognition(recognition, point_body, body_names, visible, distractors=
     """recognition: what ObjectRecognizer returned for the noisy frame whose per-point body ids are point_body;
     visible: visible_objects() of the same scene; trained: the classifier's classes (others are distractors)."""
     score = RecognitionScore()
-    members = recognition.pipeline.cluster_members if recognition.pipeline else []
     truth_of_cluster: List[Optional[str]] = []
-    for member in members:
+    for member in (o.members for o in recognition.objects):
         bodies, counts = np.unique(point_body[member], return_counts=True)
         body = int(bodies[int(np.argmax(counts))])
         truth_of_cluster.append(body_names.get(body))

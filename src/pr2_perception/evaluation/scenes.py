@@ -126,9 +126,8 @@ def annotate(frame, recognition, path, width):
     """The camera image with each recognised cluster outlined (its pixels' bounding box) and labelled."""
     image = Image.fromarray(frame.rgb.copy())
     draw = ImageDraw.Draw(image)
-    members = recognition.pipeline.cluster_members if recognition.pipeline else []
-    for obj, member in zip(recognition.objects, members):
-        pixels = frame.pixel[member]  # members index the points given to recognize(): the frame's points
+    for obj in recognition.objects:
+        pixels = frame.pixel[obj.members]  # members index the points given to recognize(): the frame's points
         pixels = pixels[pixels >= 0]  # noise points have no pixel
         if not len(pixels):
             continue

@@ -5,9 +5,29 @@ get_params / set_params / clone work), ``fit`` checks them and the data and retu
 in ``_`` (``pipeline_``, ``classes_``, ``training_X_``, ``training_y_``). Saving and loading are functions of their
 own (``model_file.save_model`` / ``load_model``): the file format is not the estimator's business.
 
-Default: a linear SVM with C 1 (measured on the eight built-in objects; see training/fit.py).
+Default: a linear SVM with C 1 (measured on the eight built-in objects; see training/fit.py), on the square roots
+of the histogram bins (histogram_map "sqrt": a linear SVM on them is the Hellinger kernel on the histograms).
+Standardising raw histogram bins blows a bin that is nearly always empty up to the weight of the bins that carry
+the colours; the square root evens them out. Measured (bench/novel_objects_bench.py's captures: 10 objects x 50,
+tested on 80 other captures each), the look-alike pair told apart in 98.1% of views against 96.3% raw, and better
+or equal at every colour/normal bin count from 8 to 64; the course's objects 100% either way. "none" is the
+seed's: StandardScaler on the raw features.
+
+An SVM answers with one of the classes it knows, whatever it is shown, and Platt's probabilities can be high for a
+cluster far from all training data. So fit() also learns what the training set looks like, and novel() tells a
+cluster that is unlike everything of its predicted class: (1) its colour histograms, standardised on the training
+set (raw bins: here an empty bin blown up is what tells a new colour), are farther from the class's nearest
+training sample than novelty_margin x the class's own 99th-percentile nearest-neighbour distance; (2) with shape
+features, its extents exceed the class's largest training extents by more than size_ratio and size_margin_m (two
+objects merged into one cluster, two copies of one side by side; measured on touching and 0.5-1 cm layouts, a single
+object's extents reach at most 0.99 of its class's largest, merged clusters 1.15-1.44 at the 10th-50th
+percentiles). Measured on single views of the 10 trained objects and the 3 built-in
+distractors (bench/novel_objects_bench.py's captures): the colour distance accepts 3.3% of distractor views and
+rejects 0.13% of trained ones; the whole feature vector instead accepts 7.5% and rejects 0.9% (normals vary with
+the view as much as between objects), in the SVM's square-root space 30-35% and 0%.
 """
 import json
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,8 +35,9 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.metrics import confusion_matrix
 from sklearn.model_selection import StratifiedKFold, cross_val_predict, cross_val_score
 from sklearn.pipeline import Pipeline
-from sklearn.preprocessing import StandardScaler
+from sklearn.preprocessing import FunctionTransformer, StandardScaler
 from sklearn.svm import SVC
+from scipy.spatial import cKDTree
 
 from ..labels import UNKNOWN_LABEL
 from .config import ConfigError
@@ -26,6 +47,8 @@ KERNELS = ("linear", "rbf", "poly", "sigmoid")
 DEFAULT_KERNEL = "linear"
 DEFAULT_C = 1.0
 DEFAULT_GAMMA = "scale"
+HISTOGRAM_MAPS = ("sqrt", "none")
+DEFAULT_HISTOGRAM_MAP = "sqrt"
 
 
 class ClassifierError(Exception):
@@ -37,19 +60,25 @@ class ConfusionMatrices:
     labels: list              # row/column order
     counts: np.ndarray        # (K,K) int: row = true label, column = predicted (cross-validated)
     normalised: np.ndarray    # counts / row sums (a row of zeros for a label never seen)
+    predicted: np.ndarray = None   # (n,) the cross-validated label of every sample, in X's order
 
 
 class ObjectClassifier(ClassifierMixin, BaseEstimator):
     """Pipeline([scale, svc]) with string labels; feature_config is what X is computed with (None: the default)."""
 
     def __init__(self, feature_config=None, kernel=DEFAULT_KERNEL, C=DEFAULT_C, gamma=DEFAULT_GAMMA,
-                 class_weight=None, random_state=0):
+                 class_weight=None, random_state=0, novelty_margin=1.5, size_ratio=1.1, size_margin_m=0.01,
+                 histogram_map=DEFAULT_HISTOGRAM_MAP):
         self.feature_config = feature_config
         self.kernel = kernel
         self.C = C
         self.gamma = gamma
         self.class_weight = class_weight
         self.random_state = random_state
+        self.novelty_margin = novelty_margin
+        self.size_ratio = size_ratio
+        self.size_margin_m = size_margin_m
+        self.histogram_map = histogram_map
 
     # --- parameters ---
 
@@ -62,13 +91,19 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
     def hyper_parameters(self):
         """The SVM parameters, checked, as the JSON values a model file stores."""
         return _checked_hyper_parameters(dict(kernel=self.kernel, C=self.C, gamma=self.gamma,
-                                              class_weight=self.class_weight, random_state=self.random_state))
+                                              class_weight=self.class_weight, random_state=self.random_state,
+                                              novelty_margin=self.novelty_margin, size_ratio=self.size_ratio,
+                                              size_margin_m=self.size_margin_m, histogram_map=self.histogram_map))
 
     def make_pipeline(self):
         hp = self.hyper_parameters
         svc = SVC(kernel=hp["kernel"], C=hp["C"], gamma=hp["gamma"], class_weight=hp["class_weight"],
                   probability=True, random_state=hp["random_state"])
-        return Pipeline([("scale", StandardScaler()), ("svc", svc)])
+        steps = [("scale", StandardScaler()), ("svc", svc)]
+        if hp["histogram_map"] == "sqrt":
+            steps.insert(0, ("map", FunctionTransformer(sqrt_histograms,
+                                                        kw_args={"n_bins": histogram_width(self.features_)})))
+        return Pipeline(steps)
 
     # --- learning ---
 
@@ -77,7 +112,49 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
         self.pipeline_ = self.make_pipeline().fit(X, y)
         self.classes_ = self.pipeline_.classes_
         self.training_X_, self.training_y_ = X, y   # the model file stores the training set, not the fitted state
+        self._fit_novelty(X, y)
         return self
+
+    def _fit_novelty(self, X, y):
+        colour = X[:, :3 * self.features_.color_bins]
+        self.colour_scaler_ = StandardScaler().fit(colour)
+        scaled = self.colour_scaler_.transform(colour)
+        self.class_trees_, self.novelty_threshold_, self.max_extents_ = {}, {}, {}
+        for label in self.classes_:
+            rows = scaled[y == label]
+            tree = cKDTree(rows)
+            nearest = tree.query(rows, k=2)[0][:, 1] if len(rows) > 1 else np.zeros(1)
+            self.class_trees_[label] = tree
+            self.novelty_threshold_[label] = float(np.quantile(nearest, 0.99))
+            if self.features_.include_shape:   # extents: the first 3 of the 6 shape features, at the end
+                self.max_extents_[label] = X[y == label, -6:-3].max(axis=0)
+
+    def novel(self, X, labels):
+        """(n,) bool: each cluster unlike every training sample of its label (see the module docstring)."""
+        self._require_fitted()
+        X = self._checked_features(X)
+        scaled = self.colour_scaler_.transform(X[:, :3 * self.features_.color_bins])
+        out = np.zeros(len(X), dtype=bool)
+        for i, label in enumerate(labels):
+            if label not in self.class_trees_:
+                continue   # unknown already
+            if self.novelty_margin:
+                distance = self.class_trees_[label].query(scaled[i], k=1)[0]
+                out[i] |= distance > self.novelty_margin * self.novelty_threshold_[label]
+            if self.max_extents_ and self.size_ratio:
+                limit = self.max_extents_[label] * self.size_ratio + self.size_margin_m
+                out[i] |= bool((X[i, -6:-3] > limit).any())
+        return out
+
+    def larger_than_trained(self, X, labels):
+        """(n,) bool: some extent of each cluster exceeds the largest its label ever had in training (False without
+        shape features): a hint that it holds more than that object, weaker than novel()'s margin."""
+        self._require_fitted()
+        X = self._checked_features(X)
+        if not self.max_extents_:
+            return np.zeros(len(X), dtype=bool)
+        return np.array([label in self.max_extents_ and bool((x[-6:-3] > self.max_extents_[label]).any())
+                         for x, label in zip(X, labels)], dtype=bool)
 
     def predict(self, X):
         self._require_fitted()
@@ -87,12 +164,12 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
         self._require_fitted()
         return self.pipeline_.predict_proba(self._checked_features(X))
 
-    def predict_with_confidence(self, X, min_confidence=None):
+    def predict_with_confidence(self, X, min_confidence=None, reject_novel=False):
         """(labels, confidence): the SVM's label (libsvm's vote, as predict()) and its calibrated probability.
 
         Platt-scaled probabilities can disagree with the vote; taking the vote's own probability keeps label and
         confidence consistent, and a contested label simply gets a low confidence. With min_confidence, labels
-        below it become UNKNOWN_LABEL.
+        below it become UNKNOWN_LABEL; with reject_novel, so do those novel() flags (confidence 0).
         """
         self._require_fitted()
         X = self._checked_features(X)
@@ -100,6 +177,9 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
         proba = self.pipeline_.predict_proba(X)
         column = np.searchsorted(self.classes_, labels.astype(str))
         confidence = proba[np.arange(len(X)), column] if len(X) else np.empty(0)
+        if reject_novel and len(X):
+            novel = self.novel(X, labels)
+            labels[novel], confidence = UNKNOWN_LABEL, np.where(novel, 0.0, confidence)
         if min_confidence is not None:
             labels[confidence < float(min_confidence)] = UNKNOWN_LABEL
         return labels.astype(str), confidence
@@ -119,7 +199,7 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
         counts = confusion_matrix(y, predicted, labels=labels)
         rows = counts.sum(axis=1, keepdims=True)
         normalised = np.divide(counts, rows, out=np.zeros(counts.shape), where=rows > 0)
-        return ConfusionMatrices(labels, counts, normalised)
+        return ConfusionMatrices(labels, counts, normalised, predicted)
 
     # --- checks ---
 
@@ -158,13 +238,32 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
         return X, y
 
 
+def histogram_width(config):
+    """How many of the leading features are histogram bins (colour, then normals; shape features follow)."""
+    return 3 * config.color_bins + 3 * config.normal_bins
+
+
+def sqrt_histograms(X, n_bins):
+    """X with the square root of its first n_bins columns (histogram fractions, >= 0); the rest unchanged."""
+    X = np.array(X, dtype=np.float64)
+    X[:, :n_bins] = np.sqrt(np.maximum(X[:, :n_bins], 0.0))
+    return X
+
+
 def _checked_hyper_parameters(hp):
     """Kernel checked here; SVC checks the values' ranges at fit. They must survive JSON unchanged: they are saved."""
     if hp["kernel"] not in KERNELS:
         raise ConfigError(f"kernel = {hp['kernel']!r}: must be one of {', '.join(KERNELS)}")
     if isinstance(hp["random_state"], bool) or not isinstance(hp["random_state"], int):
         raise ConfigError(f"random_state = {hp['random_state']!r}: must be an int (the calibration must repeat)")
+    if hp["histogram_map"] not in HISTOGRAM_MAPS:
+        raise ConfigError(f"histogram_map = {hp['histogram_map']!r}: must be one of {', '.join(HISTOGRAM_MAPS)}")
     hp = dict(hp, C=float(hp["C"]) if isinstance(hp["C"], int) and not isinstance(hp["C"], bool) else hp["C"])
+    for name in ("novelty_margin", "size_ratio", "size_margin_m"):
+        value = hp[name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise ConfigError(f"{name} = {value!r}: must be a number >= 0 (0 turns that check off)")
+        hp[name] = float(value)
     try:
         same = json.loads(json.dumps(hp, allow_nan=False)) == hp
     except (TypeError, ValueError):
@@ -175,4 +274,4 @@ def _checked_hyper_parameters(hp):
 
 
 __all__ = ["ObjectClassifier", "ClassifierError", "ConfusionMatrices", "KERNELS", "DEFAULT_KERNEL", "DEFAULT_C",
-           "DEFAULT_GAMMA"]
+           "DEFAULT_GAMMA", "HISTOGRAM_MAPS", "DEFAULT_HISTOGRAM_MAP", "histogram_width", "sqrt_histograms"]

@@ -87,6 +87,32 @@ class ObjectFilterConfig(_Config):
 
 
 @dataclass(frozen=True)
+class SplittingConfig(_Config):
+    """Clusters that may hold several objects (unknown, or labelled below split_below_confidence) are split and each
+    part labelled again; a split is kept only when the classifier confirms it (perception/splitting.py): re-clustered
+    finer (gaps down to about the fine tolerances), then cut into convex patches (touching objects meet in a concave
+    crease), then, for a cluster nothing could name, cut straight where the colours change. The other way round, an
+    unknown piece of a labelled object joins it."""
+    enabled: bool = spec(True, doc="split clusters that may hold several objects, keep splits the classifier confirms")
+    split_below_confidence: float = spec(0.8, ge=0, le=1, doc="a labelled cluster below this confidence is tried too")
+    fine_tolerance_m: float = spec(0.008, ge=0, doc="finer re-clustering tolerance, on voxels half as big (m; 0: off)")
+    finer_tolerance_m: float = spec(0.0045, ge=0, doc="a second, finer re-clustering tolerance (m; 0: off)")
+    table_skirt_m: float = spec(0.008, ge=0, doc="points this close above the table plane are left out (m)")
+    convex_patches: bool = spec(True, doc="split at concave creases (touching objects)")
+    crease_threshold: float = spec(0.03, gt=0, doc="convex patches: a voxel whose neighbours rise in front of its "
+                                   "tangent plane by this x patch_radius_m on average is on a crease")
+    patch_leaf_m: float = spec(0.004, gt=0, doc="convex patches: voxel edge (m)")
+    patch_normal_radius_m: float = spec(0.015, gt=0, doc="convex patches: normal radius (m)")
+    patch_radius_m: float = spec(0.015, gt=0, doc="convex patches: the neighbourhood a crease is measured over (m)")
+    min_patch_voxels: int = spec(30, ge=1, doc="fine voxels a component or patch needs to be a part of its own")
+    cut_directions: int = spec(4, ge=0, doc="an unknown cluster: straight cuts tried, one per direction, where "
+                               "the colours differ most (0: none)")
+    max_depth: int = spec(3, ge=1, doc="unknown parts are split again, down to this depth")
+    join_within_m: float = spec(0.05, ge=0, doc="an unknown cluster this close to a labelled one joins it if "
+                                "together they keep its label: an object split in two by one in front (m; 0: off)")
+
+
+@dataclass(frozen=True)
 class PipelineConfig(_Config):
     backend: str = spec("auto", choices=BACKENDS, doc="auto (python-pcl when importable, else Open3D), pcl, open3d")
     # order of the filter stages; plane segmentation and clustering always follow
@@ -98,6 +124,7 @@ class PipelineConfig(_Config):
     plane: PlaneConfig = PlaneConfig()
     clustering: ClusteringConfig = ClusteringConfig()
     object_filter: ObjectFilterConfig = ObjectFilterConfig()
+    splitting: SplittingConfig = SplittingConfig()
     # a larger cloud is refused with a reason instead of stalling the caller
     max_input_points: int = spec(5_000_000, ge=1, doc="larger clouds are refused")
 
@@ -134,7 +161,7 @@ _NO_LIMIT_M = 10.0                      # the bounds shown for an axis without a
 
 def _sections():
     return {"outlier_removal": OutlierRemovalConfig, "voxel_grid": VoxelGridConfig, "plane": PlaneConfig,
-            "clustering": ClusteringConfig, "object_filter": ObjectFilterConfig}
+            "clustering": ClusteringConfig, "object_filter": ObjectFilterConfig, "splitting": SplittingConfig}
 
 
 def flat_parameters():
@@ -205,11 +232,11 @@ def from_flat(flat: dict) -> PipelineConfig:
 def _flat_name(message, axes):
     """A nested key in a message as its flat name: 'voxel_grid.leaf_size_m = ...' -> 'voxel_grid_leaf_size_m = ...',
     'passthrough[1].min_m' -> 'passthrough_<the second enabled axis>_min_m'."""
-    message = re.sub(r"\b(outlier_removal|voxel_grid|plane|clustering|object_filter)\.", r"\1_", message)
+    message = re.sub(r"\b(outlier_removal|voxel_grid|plane|clustering|object_filter|splitting)\.", r"\1_", message)
     message = re.sub(r"^filter_order\b", "filter_stages", message)
     return re.sub(r"passthrough\[(\d+)\]\.", lambda m: f"passthrough_{axes[int(m.group(1))]}_", message)
 
 
 __all__ = ["PipelineConfig", "OutlierRemovalConfig", "VoxelGridConfig", "PassthroughLimit", "PlaneConfig",
-           "ClusteringConfig", "ObjectFilterConfig", "ConfigError", "FILTER_STAGES", "BACKENDS", "flat_parameters",
-           "to_flat", "from_flat"]
+           "ClusteringConfig", "ObjectFilterConfig", "SplittingConfig", "ConfigError", "FILTER_STAGES", "BACKENDS",
+           "flat_parameters", "to_flat", "from_flat"]

@@ -41,6 +41,9 @@ SIDECAR_KEYS = {"format", "format_version", "model_file", "model_sha256", "train
                 "n_samples", "n_features", "hyper_parameters", "feature_config", "versions", "cross_validation",
                 "probes"}
 PROBE_RTOL, PROBE_ATOL = 1e-6, 1e-6
+# hyper-parameters added after the first model files, as those files were trained: raw histogram bins. (Others
+# missing from an older file, the novelty checks', take their defaults: they only act after the SVM.)
+OLDER_FILES_HYPER_PARAMETERS = {"histogram_map": "none"}
 MAX_MODEL_BYTES = 512 * 1024 * 1024
 
 
@@ -92,13 +95,16 @@ def load_model(path, expected_feature_config=None) -> ObjectClassifier:
     try:
         meta = json.loads(str(arrays["meta_json"]))
         config = FeatureConfig.from_dict(meta["feature_config"], complete=True)
-        hyper_parameters = meta["hyper_parameters"]
-        classifier = ObjectClassifier(config, **hyper_parameters)
+        stored = meta["hyper_parameters"]
+        classifier = ObjectClassifier(config, **dict(OLDER_FILES_HYPER_PARAMETERS, **stored))
+        hyper_parameters = classifier.hyper_parameters
     except (ValueError, KeyError, TypeError) as exc:  # ConfigError is a ValueError
         raise ModelFileError(f"{path}: bad hyper-parameters or feature config: {exc}") from None
-    for section, ours in (("feature_config", config.to_dict()), ("hyper_parameters", hyper_parameters)):
+    for section, ours, saved in (("feature_config", config.to_dict(), meta["feature_config"]),
+                                 ("hyper_parameters", hyper_parameters, stored)):
         theirs = sidecar[section] if isinstance(sidecar[section], dict) else {}
-        differ = sorted(k for k in set(ours) | set(theirs) if ours.get(k) != theirs.get(k))
+        # a parameter newer than the file is in neither: it has its default (OLDER_FILES_...), nothing to compare
+        differ = sorted(k for k in set(saved) | set(theirs) if ours.get(k) != theirs.get(k))
         if differ:
             raise ModelFileError(f"{path}: the sidecar's {section} differs from the model's in {differ[0]}")
     if X.shape != (len(y), config.n_features) or probes.shape[1:] != (config.n_features,) \

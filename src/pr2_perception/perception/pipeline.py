@@ -18,7 +18,7 @@ from .backends import get_backend
 from .cloud import PointColumns
 from .clustering import euclidean_clusters
 from .config import PipelineConfig
-from .voxels import voxel_grid
+from .voxels import downsample
 
 # stage name in result.stages/timings for each filter (the seed's topic names without "pcl_")
 STAGE_NAMES = {"outlier_removal": "noise_filtered", "voxel_grid": "downsampled", "passthrough": "passthrough"}
@@ -163,20 +163,12 @@ class PerceptionPipeline:
         cfg = self.config.voxel_grid
         if not cfg.enabled:
             return cloud, source, None
-        voxels = voxel_grid(cloud, cfg.leaf_size_m)
-        n_voxels = len(voxels.centroids)
-        counts = np.bincount(voxels.point_voxel, minlength=n_voxels)
-        # one member per voxel (any one: numpy keeps the last write) carries colour and ground truth
-        member = np.empty(n_voxels, dtype=np.int64)
-        member[voxels.point_voxel] = np.arange(len(cloud))
-        keep = counts >= self._voxel_minimum(counts)
-        out = np.empty((int(keep.sum()), 4), dtype=np.float32)
-        out[:, :3] = voxels.centroids[keep]
-        out[:, 3] = cloud[member[keep], 3]
-        return out, source[member[keep]], _renumber(keep)[voxels.point_voxel]
+        out, member, new_of_point = downsample(cloud, cfg.leaf_size_m, self.voxel_minimum)
+        return out, source[member], new_of_point
 
-    def _voxel_minimum(self, counts):
-        """The per-voxel point minimum for this cloud (see VoxelGridConfig.density_adaptive)."""
+    def voxel_minimum(self, counts):
+        """The per-voxel point minimum for a cloud whose occupied voxels hold `counts` points (see
+        VoxelGridConfig.density_adaptive)."""
         cfg = self.config.voxel_grid
         surface = counts[counts >= 2]   # lone points are the noise: their count says nothing of the density
         if not cfg.density_adaptive or cfg.min_points_per_voxel <= 2 or not len(surface):

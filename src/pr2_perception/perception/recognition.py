@@ -11,6 +11,7 @@ from ..labels import UNKNOWN_LABEL
 from .classifier import ObjectClassifier
 from .features import extract_features
 from .pipeline import PerceptionPipeline, PipelineResult
+from .splitting import ClusterSplitter
 
 
 @dataclass
@@ -20,6 +21,8 @@ class RecognizedObject:
     cluster: np.ndarray         # (M,4) downsampled cluster (what the features were computed on)
     full_cluster: np.ndarray    # (M',4) every sensor point the cluster stands for
     centroid: tuple             # mean x, y, z of full_cluster, plain floats (the pick position)
+    members: np.ndarray = None  # (M',) index of each full_cluster point in the cloud given to recognize()
+    split: bool = False         # a part of a cluster the splitter separated (see splitting.py)
 
 
 @dataclass
@@ -34,8 +37,9 @@ class Recognition:
 
 
 class ObjectRecognizer:
-    """pipeline -> features per cluster -> classifier; features use the classifier's own FeatureConfig, so
-    run-time features always match training."""
+    """pipeline -> features per cluster -> classifier (novel clusters are unknown) -> clusters it cannot vouch for
+    split and re-classified (splitting.py). Features use the classifier's own FeatureConfig, so run-time features
+    always match training."""
 
     def __init__(self, pipeline: PerceptionPipeline, classifier: ObjectClassifier, min_confidence=0.0):
         self.pipeline = pipeline
@@ -44,28 +48,64 @@ class ObjectRecognizer:
 
     def recognize(self, points) -> Recognition:
         started = time.perf_counter()
-        result = self.pipeline.run(points)
+        pipeline = self.pipeline      # one read: a live reconfiguration swaps it between clouds, never within one
+        result = pipeline.run(points)
         recognition = Recognition(pipeline=result, timings=dict(result.timings))
         if not result.clusters:
             recognition.timings["total"] = time.perf_counter() - started
             return recognition
         tick = time.perf_counter()
-        features = np.array([extract_features(c, self.classifier.features_, self.pipeline.backend)
+        features = np.array([extract_features(c, self.classifier.features_, pipeline.backend)
                              for c in result.clusters])
         recognition.timings["features"] = time.perf_counter() - tick
         tick = time.perf_counter()
-        labels, confidence = self.classifier.predict_with_confidence(features, self.min_confidence)
+        labels, confidence = self.classifier.predict_with_confidence(features, self.min_confidence,
+                                                                     reject_novel=True)
         # a cluster without colour (a depth-only cloud, a colour field the node could not read) cannot be told
         # apart by a model trained on colour: unknown, never a confident guess from its shape alone
         colourless = np.array([not np.isfinite(c[:, 3]).any() for c in result.clusters])
         labels, confidence = np.where(colourless, UNKNOWN_LABEL, labels), np.where(colourless, 0.0, confidence)
+        larger = self.classifier.larger_than_trained(features, labels)
         recognition.timings["classify"] = time.perf_counter() - tick
-        for label, conf, cluster, full, centroid in zip(labels, confidence, result.clusters, result.full_clusters,
-                                                         result.centroids()):
-            recognition.objects.append(RecognizedObject(str(label), float(conf), cluster, full,
-                                                        tuple(float(v) for v in centroid)))
+        tick = time.perf_counter()
+        splitter = ClusterSplitter(pipeline, self.classifier, self.min_confidence)
+        for label, conf, cluster, full, members, is_colourless, is_larger in zip(
+                labels, confidence, result.clusters, result.full_clusters, result.cluster_members, colourless, larger):
+            tried = not is_colourless and splitter.should_try(label, conf, len(full), is_larger)
+            parts = splitter.split(full, result.plane, labelled=label != UNKNOWN_LABEL) if tried else None
+            if parts is None:
+                recognition.objects.append(_recognized(str(label), float(conf), cluster, full, members))
+                continue
+            for part in parts:
+                recognition.objects.append(_recognized(part.label, part.confidence, part.cluster, full[part.rows],
+                                                       members[part.rows], split=True))
+        recognition.objects = _fragments_joined(recognition.objects, splitter)
+        recognition.timings["splitting"] = time.perf_counter() - tick
         recognition.timings["total"] = time.perf_counter() - started
         return recognition
+
+
+def _fragments_joined(objects, splitter):
+    """An unknown cluster that is a piece of a labelled neighbour (an object split in two by one in front of it)
+    joins it when the two together keep the neighbour's label (ClusterSplitter.joined)."""
+    named = [o for o in objects if o.label != UNKNOWN_LABEL]
+    unknown = []
+    for piece in (o for o in objects if o.label == UNKNOWN_LABEL):
+        for k in splitter.neighbours(piece.cluster, [o.cluster for o in named]):
+            part = splitter.joined(named[k].full_cluster, piece.full_cluster, named[k].label)
+            if part is not None:
+                named[k] = _recognized(part.label, part.confidence, part.cluster,
+                                       np.concatenate([named[k].full_cluster, piece.full_cluster]),
+                                       np.concatenate([named[k].members, piece.members]), split=named[k].split)
+                break
+        else:
+            unknown.append(piece)
+    return named + unknown
+
+
+def _recognized(label, confidence, cluster, full, members, split=False):
+    centroid = tuple(float(v) for v in full[:, :3].astype(np.float64).mean(axis=0))
+    return RecognizedObject(label, confidence, cluster, full, centroid, members, split)
 
 
 __all__ = ["ObjectRecognizer", "Recognition", "RecognizedObject", "UNKNOWN_LABEL"]

@@ -17,6 +17,7 @@ DENSE_CELLS_PER_POINT = 64
 class VoxelGridResult:
     centroids: np.ndarray      # (M,3) float32, one per occupied voxel, in PCL's order
     point_voxel: np.ndarray    # (N,) int64: the voxel each input point fell in
+    counts: np.ndarray = None  # (M,) int64: points per voxel
 
 
 def _cell_columns(xyz, leaf_size_m):
@@ -55,7 +56,24 @@ def voxel_grid(xyz, leaf_size_m) -> VoxelGridResult:
     centroids = np.empty((m, 3), dtype=np.float32)
     for k in range(3):
         centroids[:, k] = np.bincount(point_voxel, weights=xyz[:, k], minlength=m) / np.maximum(counts, 1)
-    return VoxelGridResult(centroids, point_voxel)
+    return VoxelGridResult(centroids, point_voxel, counts)
+
+
+def downsample(points, leaf_size_m, minimum):
+    """The pipeline's downsampled cloud of (N,4) points: the centroids of the voxels holding at least
+    minimum(counts) points (counts: the points per occupied voxel), each with the colour of one of its points (the
+    colour is never averaged: a mean of packed colours is no colour). Returns (cloud (K,4) float32, that point's
+    index per kept voxel (K,), the kept voxel of each input point or -1 (N,))."""
+    voxels = voxel_grid(points, leaf_size_m)
+    member = np.empty(len(voxels.counts), dtype=np.int64)
+    member[voxels.point_voxel] = np.arange(len(points))   # any one member (numpy keeps the last write)
+    keep = voxels.counts >= minimum(voxels.counts)
+    out = np.empty((int(keep.sum()), 4), dtype=np.float32)
+    out[:, :3] = voxels.centroids[keep]
+    out[:, 3] = np.asarray(points)[member[keep], 3]
+    renumber = np.full(len(keep), -1, dtype=np.int64)
+    renumber[keep] = np.arange(len(out))
+    return out, member[keep], renumber[voxels.point_voxel]
 
 
 def first_per_voxel(xyz, leaf_size_m):

@@ -4,6 +4,10 @@ controlled gap (0: touching), distractor models among them, and occluders betwee
 Where sim.layouts spreads the objects out for pick and place (at least ~2 cm apart), a clutter layout chains them:
 each new object is put beside one already placed, in a random direction and yaw, so that its footprint lies exactly
 `gap_m` from that neighbour's (and no closer to any other). Same seed, same layout, on any machine.
+
+Touching (gap 0) is placed CONTACT_CLEARANCE_M apart: boxes set down exactly face to face interpenetrate by the
+collision margin, and the physics pushes them apart hard enough to throw one off the table (measured: in 10 of 12
+layouts). The clearance is below the camera's point spacing on the table (about 2 mm), so they look touching.
 """
 import math
 from dataclasses import dataclass
@@ -12,8 +16,10 @@ from typing import Sequence, Tuple
 import numpy as np
 
 from .layouts import TABLE_CENTRE_XY, footprint
-from .procedural import MAIN_TABLE_TOP, MAIN_TABLE_TOP_Z, OBJECTS
+from .procedural import DESIGNS, MAIN_TABLE_TOP, MAIN_TABLE_TOP_Z
 from .world import Placement, SceneError, SceneSpec
+
+CONTACT_CLEARANCE_M = 0.001
 
 
 @dataclass(frozen=True)
@@ -60,7 +66,7 @@ def polygon_distance(a, b):
 
 def _bounds(library, name):
     if library is None:
-        sx, sy, sz = OBJECTS[name].size
+        sx, sy, sz = DESIGNS[name].size
         return (-sx / 2, -sy / 2, 0.0), (sx / 2, sy / 2, sz)
     return library.info(name).bounds
 
@@ -86,6 +92,7 @@ def clutter_layout(seed, gap_m, names: Sequence[str], n_objects=5, distractors: 
     if not (isinstance(gap_m, (int, float)) and gap_m >= 0):
         raise SceneError(f"gap_m = {gap_m!r}: must be >= 0")
     rng = np.random.default_rng([int(seed), int(round(gap_m * 1e4))])
+    placed_gap_m = max(float(gap_m), CONTACT_CLEARANCE_M)
     chosen = [names[i] for i in rng.permutation(len(names))[:n_objects]] + list(distractors)
     order = [chosen[i] for i in rng.permutation(len(chosen))]
     half_x, half_y = MAIN_TABLE_TOP[0] / 2 - edge_margin_m, MAIN_TABLE_TOP[1] / 2 - edge_margin_m
@@ -105,9 +112,9 @@ def clutter_layout(seed, gap_m, names: Sequence[str], n_objects=5, distractors: 
                 anchor = placed[int(rng.integers(len(placed)))]
                 theta = float(rng.uniform(-math.pi, math.pi))
                 xy = _beside(anchor[4], np.array(anchor[1:3]), bounds, np.array([math.cos(theta), math.sin(theta)]),
-                             yaw, gap_m)
+                             yaw, placed_gap_m)
             poly = footprint(bounds, *xy, yaw)
-            if not on_table(poly) or any(polygon_distance(poly, other[4]) < gap_m - 1e-4 for other in placed):
+            if not on_table(poly) or any(polygon_distance(poly, other[4]) < placed_gap_m - 1e-4 for other in placed):
                 break
             placed.append((name, float(xy[0]), float(xy[1]), yaw, poly))
         if len(placed) == len(order):
@@ -116,7 +123,7 @@ def clutter_layout(seed, gap_m, names: Sequence[str], n_objects=5, distractors: 
         raise SceneError(f"clutter layout seed {seed}, gap {gap_m} m: {len(order)} objects do not fit the table")
     hidden = []
     for _ in range(occluders):
-        placed, moved = _occlude(placed, library, rng, on_table, gap_m)
+        placed, moved = _occlude(placed, library, rng, on_table, placed_gap_m)
         if moved:
             hidden.append(moved)
     fixtures = SceneSpec.load("test1").fixtures if fixtures is None else fixtures

@@ -58,6 +58,8 @@ class CaptureSettings(Checked):
     camera: CameraConfig = CameraConfig()    # in-process only: the run-time camera (640x480, noise on)
     pipeline_config: PipelineConfig = PipelineConfig()
     feature_config: FeatureConfig = DEFAULT_FEATURES
+    # the share of captures that are partly hidden views (partial_view): at run time objects stand behind others
+    partial_fraction: float = spec(0.3, ge=0, le=1)
 
 
 @dataclass
@@ -68,6 +70,7 @@ class Sample:
     cluster: Optional[np.ndarray]
     invalid: int = 0                         # invalid attempts before the valid one (or all of them)
     reasons: List[str] = field(default_factory=list)
+    partial: bool = False                    # a partly hidden view
 
 
 def attempt_seed(seed, model, capture, attempt):
@@ -93,15 +96,37 @@ def read_model_names(specs: Sequence[str]) -> List[str]:
 
 # --- capture ---
 
-def capture_one(source, extractor, model, index, seed, max_tries) -> Sample:
+def partial_view(cluster, rng, min_points=8, keep=(0.4, 0.85)):
+    """The cluster as an occluder would leave it: the points on one side of a cut, which hides its lower part (an
+    object standing in front) or one side; the kept share of points is drawn from `keep`. None when too few would
+    be left. The cut is made on the downsampled cluster, so the kept voxels are exactly those a partly hidden
+    object gives at run time (their normals come from the neighbours left, as they would)."""
+    xyz = cluster[:, :3].astype(np.float64)
+    if rng.random() < 0.5:
+        values = xyz[:, 2]                          # the bottom hidden
+        share = rng.uniform(*keep)
+        kept = values >= np.quantile(values, 1.0 - share)
+    else:
+        angle = rng.uniform(0, 2 * np.pi)           # a side hidden
+        values = xyz[:, :2] @ np.array([np.cos(angle), np.sin(angle)])
+        kept = values <= np.quantile(values, rng.uniform(*keep))
+    return cluster[kept] if kept.sum() >= min_points else None
+
+
+def capture_one(source, extractor, model, index, seed, max_tries, partial_fraction=0.0) -> Sample:
     sample = Sample(model, index, None, None)
     for attempt in range(max_tries):
-        points = source.capture(model, np.random.default_rng(attempt_seed(seed, model, index, attempt)))
+        rng = np.random.default_rng(attempt_seed(seed, model, index, attempt))
+        partial = rng.random() < partial_fraction   # drawn first: the same captures are partial for any jobs
+        points = source.capture(model, rng)
         cluster, why = extractor.cluster(points)
+        if cluster is not None and partial:
+            cluster = partial_view(cluster, rng, extractor.pipeline_config.clustering.min_cluster_size)
+            why = "too few points left in the partial view" if cluster is None else None
         if cluster is not None:
             features = extractor.features(cluster)
             if np.isfinite(features).all():
-                sample.features, sample.cluster = features, cluster
+                sample.features, sample.cluster, sample.partial = features, cluster, partial
                 return sample
             why = "non-finite features"
         sample.invalid += 1
@@ -138,7 +163,8 @@ def _init_worker(settings):
 
 def _run_tasks(tasks):
     source, extractor, settings = _WORKER
-    return [capture_one(source, extractor, model, index, settings.seed, settings.max_tries)
+    return [capture_one(source, extractor, model, index, settings.seed, settings.max_tries,
+                        settings.partial_fraction)
             for model, index in tasks]
 
 
@@ -195,7 +221,8 @@ class _Counter:
 def _capture_sequential(source, extractor, settings, samples, tick):
     for model in settings.models:
         for index in range(settings.captures):
-            sample = capture_one(source, extractor, model, index, settings.seed, settings.max_tries)
+            sample = capture_one(source, extractor, model, index, settings.seed, settings.max_tries,
+                                 settings.partial_fraction)
             samples[(model, index)] = sample
             tick(sample)
         source.end_model()
@@ -256,4 +283,4 @@ def _assemble(settings, extractor, samples, source) -> TrainingSet:
         labels=np.array([s.model for s in good], dtype=str), feature_config=config, models=models,
         model_counts=[count[m] for m in models], invalid_counts=[bad[m] for m in models],
         failed_captures=[failed[m] for m in models], seed=settings.seed, settings=info,
-        clusters=[s.cluster for s in good])
+        clusters=[s.cluster for s in good], partial=[s.partial for s in good])

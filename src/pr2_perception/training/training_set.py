@@ -17,14 +17,14 @@ from ..perception.features import FeatureConfig, extract_features
 from ..validation import InputError, check_arrays
 
 FORMAT = "pr2_perception.training_set"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2    # 2 added "partial"; a version-1 file is read as full views only
 # arrays of a training-set file: name -> (dtype, ndim); "unicode" is any numpy str dtype
 NPZ_ARRAYS = {
     "format": ("unicode", 0), "format_version": ("int64", 0),
     "features": ("float64", 2), "labels": ("unicode", 1), "feature_config_json": ("unicode", 0),
     "models": ("unicode", 1), "model_counts": ("int64", 1), "invalid_counts": ("int64", 1),
     "failed_captures": ("int64", 1), "seed": ("int64", 0), "settings_json": ("unicode", 0),
-    "cluster_points": ("float32", 2), "cluster_offsets": ("int64", 1),
+    "cluster_points": ("float32", 2), "cluster_offsets": ("int64", 1), "partial": ("bool", 1),
 }
 DEFAULT_TRAINING_SET_NAME = "training_set.npz"
 
@@ -45,6 +45,7 @@ class TrainingSet:
     seed: int = 0
     settings: dict = field(default_factory=dict)     # capture settings (JSON values)
     clusters: Optional[List[np.ndarray]] = None      # the (M_i, 4) float32 cluster of each sample
+    partial: Optional[np.ndarray] = None             # (n,) bool: a partly hidden view (None: all full views)
 
     def __post_init__(self):
         self.features = np.asarray(self.features, dtype=np.float64).reshape(-1, self.feature_config.n_features)
@@ -52,6 +53,10 @@ class TrainingSet:
         for name in ("model_counts", "invalid_counts", "failed_captures"):
             setattr(self, name, np.asarray(getattr(self, name), dtype=np.int64).reshape(-1))
         self.models = [str(m) for m in self.models]
+        self.partial = (np.zeros(len(self.labels), dtype=bool) if self.partial is None
+                        else np.asarray(self.partial, dtype=bool).reshape(-1))
+        if len(self.partial) != len(self.labels):
+            raise TrainingSetError(f"{len(self.partial)} partial-view flags for {len(self.labels)} samples")
         self.settings = json.loads(json.dumps(self.settings, sort_keys=True))  # plain JSON values, as loaded
 
     def __len__(self):
@@ -90,6 +95,7 @@ class TrainingSet:
             "seed": np.array(self.seed, dtype=np.int64),
             "settings_json": np.array(json.dumps(self.settings, sort_keys=True)),
             "cluster_points": points, "cluster_offsets": offsets if clusters else np.zeros(0, dtype=np.int64),
+            "partial": self.partial,
         }
 
     def save(self, path):
@@ -110,10 +116,14 @@ class TrainingSet:
                 arrays = {name: npz[name] for name in npz.files}
         except (OSError, ValueError, EOFError, KeyError) as exc:  # missing file, not a zip, object arrays
             raise TrainingSetError(f"cannot read training set {path}: {exc}") from None
+        version = int(arrays["format_version"]) if "format_version" in arrays and arrays["format_version"].ndim == 0 \
+            else None
+        if version == 1:  # before partial views: every sample a full view
+            arrays.setdefault("partial", np.zeros(len(arrays.get("labels", ())), dtype=bool))
         check_arrays(arrays, NPZ_ARRAYS, path, TrainingSetError)
-        if str(arrays["format"]) != FORMAT or int(arrays["format_version"]) != FORMAT_VERSION:
-            raise TrainingSetError(f"{path}: format {str(arrays['format'])!r} version "
-                                   f"{int(arrays['format_version'])}, expected {FORMAT!r} {FORMAT_VERSION}")
+        if str(arrays["format"]) != FORMAT or version not in (1, FORMAT_VERSION):
+            raise TrainingSetError(f"{path}: format {str(arrays['format'])!r} version {version}, expected "
+                                   f"{FORMAT!r} 1 or {FORMAT_VERSION}")
         try:
             config = FeatureConfig.from_dict(json.loads(str(arrays["feature_config_json"])), complete=True)
             settings = json.loads(str(arrays["settings_json"]))
@@ -126,8 +136,11 @@ class TrainingSet:
                                    f"config's {config.n_features} features")
         if any(len(c) != len(models) for c in counts) or sorted(set(y.tolist()) - set(models)):
             raise TrainingSetError(f"{path}: per-model counts or labels do not match the model list")
+        if len(arrays["partial"]) != len(y):
+            raise TrainingSetError(f"{path}: {len(arrays['partial'])} partial-view flags for {len(y)} labels")
         clusters = _split_clusters(path, arrays["cluster_points"], arrays["cluster_offsets"], len(y))
-        return cls(X, y, config, models, *counts, seed=int(arrays["seed"]), settings=settings, clusters=clusters)
+        return cls(X, y, config, models, *counts, seed=int(arrays["seed"]), settings=settings, clusters=clusters,
+                   partial=arrays["partial"])
 
 
 def _split_clusters(path, points, offsets, n):

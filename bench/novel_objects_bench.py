@@ -1,0 +1,99 @@
+#!/usr/bin/env python3
+"""Look-alikes and objects never trained on, one object at a time in front of the camera (as feature_capture sees
+them): a classifier is trained on the course's eight objects plus the look-alike pair (oats, oats_honey: the same
+box and colours, only a label band differs), then tested on captures of another seed: the pair told apart, the
+trained objects' accuracy, and how often a distractor (soda_can, mug, tea_box: never trained) is accepted as a
+trained object instead of coming out unknown.
+
+    source tools/env.sh
+    OMP_NUM_THREADS=1 python3 bench/novel_objects_bench.py [--captures 50] [--test-captures 30] [--jobs 2]
+
+Every view is a run-time cluster (the training filters, then features); a share of the test views are partly
+hidden (--partial-fraction, as feature_capture). Labels come from predict_with_confidence with the node's default
+minimum confidence and the novelty check, exactly as perception_node labels a cluster.
+"""
+import argparse
+import os
+import sys
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from pr2_perception.labels import UNKNOWN_LABEL  # noqa: E402
+from pr2_perception.manipulation.pick_list import read_pick_list  # noqa: E402
+from pr2_perception.perception.classifier import ObjectClassifier  # noqa: E402
+from pr2_perception.perception.config import PipelineConfig  # noqa: E402
+from pr2_perception.resources import config_path  # noqa: E402
+from pr2_perception.sim.procedural import DISTRACTORS, LOOKALIKES  # noqa: E402
+from pr2_perception.training.capture import DEFAULT_FEATURES, CaptureSettings, capture_training_set  # noqa: E402
+
+
+def capture(models, captures, seed, args):
+    settings = CaptureSettings(models=tuple(models), captures=captures, seed=seed,
+                               partial_fraction=args.partial_fraction,
+                               pipeline_config=PipelineConfig.from_yaml(config_path("perception.yaml")),
+                               feature_config=DEFAULT_FEATURES)
+    return capture_training_set(settings, jobs=args.jobs, progress=False, log=lambda m: None)
+
+
+def share(mask):
+    mask = np.asarray(mask, dtype=bool)
+    return f"{100 * mask.mean():.1f}% ({int(mask.sum())}/{len(mask)})" if len(mask) else "-"
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--captures", type=int, default=50, help="training captures per object (default 50)")
+    parser.add_argument("--test-captures", type=int, default=30, help="test captures per object (default 30)")
+    parser.add_argument("--partial-fraction", type=float, default=0.3, help="share of partly hidden views")
+    parser.add_argument("--min-confidence", type=float, default=0.6, help="as perception_node's default")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--histogram-maps", default="sqrt,none", help="classifiers to compare (ObjectClassifier "
+                        "histogram_map), comma-separated (default %(default)s)")
+    args = parser.parse_args(argv)
+    course = [item.name for item in read_pick_list(config_path("pick_list_3.yaml"))]
+    trained, pair, distractors = course + list(LOOKALIKES), list(LOOKALIKES), list(DISTRACTORS)
+    started = time.perf_counter()
+    train = capture(trained, args.captures, 0, args)
+    test = capture(trained + distractors, args.test_captures, 1, args)
+    print(f"captured {len(train)} training and {len(test)} test views in {time.perf_counter() - started:.0f} s",
+          file=sys.stderr)
+    print(f"trained on {len(trained)} objects x {args.captures} captures (seed 0), tested on {args.test_captures} "
+          f"captures each (seed 1), min confidence {args.min_confidence}, "
+          f"{100 * args.partial_fraction:g}% partly hidden views")
+    for histogram_map in args.histogram_maps.split(","):
+        classifier = ObjectClassifier(DEFAULT_FEATURES, histogram_map=histogram_map)
+        report(classifier.fit(train.features, train.labels), test, course, pair, distractors, args.min_confidence)
+    return 0
+
+
+def report(classifier, test, course, pair, distractors, min_confidence):
+    labels, _ = classifier.predict_with_confidence(test.features, min_confidence, reject_novel=True)
+    truth, partial = test.labels, test.partial
+    is_pair, is_distractor = np.isin(truth, pair), np.isin(truth, distractors)
+    is_course = np.isin(truth, course)
+    swapped = is_pair & np.isin(labels, pair) & (labels != truth)
+    wrong = (labels != truth) & (labels != UNKNOWN_LABEL)
+    rows = [
+        ("look-alike pair told apart", is_pair, labels == truth),
+        ("look-alike pair swapped", is_pair, swapped),
+        ("course objects labelled", is_course, labels == truth),
+        ("course objects wrong", is_course, wrong),
+        ("distractors accepted", is_distractor, labels != UNKNOWN_LABEL),
+    ]
+    width = max(len(r[0]) for r in rows)
+    print(f"\nhistogram map {classifier.histogram_map}\n{'':<{width}}  {'full views':>18}  {'partial views':>18}")
+    for name, views, hit in rows:
+        print(f"{name:<{width}}  {share(hit[views & ~partial]):>18}  {share(hit[views & partial]):>18}")
+    print("accepted distractors by the label given:")
+    for name in distractors:
+        given = labels[truth == name]
+        accepted = given[given != UNKNOWN_LABEL]
+        names, counts = np.unique(accepted, return_counts=True)
+        print(f"  {name:<10} {len(accepted)}/{len(given)}  " + ", ".join(f"{n} {c}" for n, c in zip(names, counts)))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
