@@ -29,6 +29,7 @@ catkin_install_python(PROGRAMS
   scripts/run_pipeline
   scripts/synthetic_camera
   scripts/train_svm.py
+  scripts/tune_pipeline.py
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 
 install(DIRECTORY launch config

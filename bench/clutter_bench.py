@@ -7,7 +7,8 @@ object partly hidden behind another and, optionally, distractor models the class
         [--distractors soda_can,mug,tea_box --distractors-per-layout 1] [--backends pcl,open3d]
         [--width 640 --height 480] [--png results/clutter.png]
 
-For each gap and backend: trained objects visible in the camera, labelled (exactly one cluster, mostly that object,
+For each gap and backend: trained objects visible in the camera (at least 30 points in the crop, over at least
+min_cluster_size voxels: what a cluster needs), labelled (exactly one cluster, mostly that object,
 with its name), wrong labels, missing, extra clusters (mostly table, robot or noise), distractors accepted (given any
 name but unknown) out of those seen, and the centroid error of the labelled ones against the visible surface's
 centroid. Truth comes from the simulator's per-point body ids (evaluation only). --png plots recall against gap.
@@ -22,9 +23,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from pr2_perception.evaluation.recognition import RecognitionScore, score_recognition, visible_objects  # noqa: E402
+from pr2_perception.evaluation.recognition import (  # noqa: E402
+    RecognitionScore, crop_mask, score_recognition, visible_objects)
 from pr2_perception.perception.backends import available_backends  # noqa: E402
-from pr2_perception.perception.cloud import PointColumns  # noqa: E402
 from pr2_perception.perception.config import PipelineConfig  # noqa: E402
 from pr2_perception.perception.model_file import load_model  # noqa: E402
 from pr2_perception.perception.pipeline import PerceptionPipeline  # noqa: E402
@@ -33,14 +34,6 @@ from pr2_perception.resources import config_path, results_dir  # noqa: E402
 from pr2_perception.sim.camera_config import CameraConfig  # noqa: E402
 from pr2_perception.sim.clutter import clutter_layout  # noqa: E402
 from pr2_perception.sim.world import SceneError, Simulator  # noqa: E402
-
-
-def crop_mask(config):
-    def mask(points):
-        keep = np.zeros(len(points), dtype=bool)
-        keep[PerceptionPipeline._crop(PointColumns.of_array(points), config.passthrough)] = True
-        return keep
-    return mask
 
 
 def run(args):
@@ -68,7 +61,9 @@ def run(args):
             with Simulator(models_dirs=args.models_dir, camera=camera, seed=seed) as sim:
                 sim.load_scene(layout.scene)
                 names = sim.body_names()
-                visible = visible_objects(sim.capture(noise=False), names, layout.objects, crop=crop_mask(config))
+                visible = visible_objects(sim.capture(noise=False), names, layout.objects, crop=crop_mask(config),
+                                          min_voxels=config.clustering.min_cluster_size,
+                                          leaf_size_m=config.voxel_grid.leaf_size_m)
                 frame = sim.capture()
             for b, recognizer in recognizers.items():
                 tick = time.perf_counter()

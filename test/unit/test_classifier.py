@@ -91,7 +91,7 @@ def test_estimator_contract():
     X, y = blobs()
     classifier = ObjectClassifier(SMALL_CONFIG, kernel="rbf", C=2, gamma=0.5)
     assert classifier.get_params() == {"feature_config": SMALL_CONFIG, "kernel": "rbf", "C": 2, "gamma": 0.5,
-                                       "class_weight": None, "random_state": 0, "novelty_margin": 1.5,
+                                       "class_weight": None, "random_state": 0, "novelty_margin": 1.3,
                                        "size_ratio": 1.1, "size_margin_m": 0.01, "histogram_map": "sqrt"}
     assert ObjectClassifier().kernel == "linear"  # one default kernel, the one train_svm.py uses
     copy = clone(classifier).set_params(C=4.0)

@@ -305,6 +305,36 @@ def test_clusters_that_cannot_be_objects_are_dropped():
     assert len(PerceptionPipeline(off, backend="auto").run(pts).clusters) == 3
 
 
+def test_a_two_tier_table_gives_the_objects_on_both_tiers():
+    """Tiers at z 0.55 and 0.825 joined by a riser (the challenge world's table): with max_planes 3 the tiers and the
+    riser are removed as planes, and each box stands on its own tier; with one plane the upper box comes out as part
+    of one big cluster with the riser and the upper tier."""
+    rng = np.random.default_rng(5)
+
+    def slab(x, y, z, n):
+        return np.column_stack([rng.uniform(*x, n), rng.uniform(*y, n), rng.uniform(*z, n)])
+    lower = slab((0.30, 0.90), (-0.5, 0.5), (0.5495, 0.5505), 60_000)
+    upper = slab((0.90, 1.30), (-0.5, 0.5), (0.8245, 0.8255), 40_000)
+    riser = slab((0.8995, 0.9005), (-0.5, 0.5), (0.55, 0.825), 25_000)
+    low_box = slab((0.55, 0.62), (0.0, 0.07), (0.56, 0.66), 6_000)
+    high_box = slab((1.05, 1.12), (-0.2, -0.13), (0.835, 0.95), 6_000)
+    pts = np.vstack([lower, upper, riser, low_box, high_box]).astype(np.float32)
+    crop = {"passthrough": [{"axis": "z", "min_m": 0.5, "max_m": 1.2}]}
+    tiers = PipelineConfig.from_dict(dict(crop, plane={"max_planes": 3}))
+    result = PerceptionPipeline(tiers, backend="auto").run(pts)
+    assert len(result.planes) == 3 and len(result.clusters) == 2
+    centroids = sorted(result.centroids().tolist())
+    assert 0.55 < centroids[0][0] < 0.62 and 1.05 < centroids[1][0] < 1.12
+    for centroid, plane in zip(result.centroids(), result.cluster_planes):
+        up = plane if plane[2] > 0 else -plane
+        assert abs(up[2]) > 0.99                                               # each stands on a tier ...
+        assert -up[3] == pytest.approx(0.55 if centroid[0] < 0.9 else 0.825, abs=0.01)   # ... its own
+    one = PerceptionPipeline(PipelineConfig.from_dict(crop), backend="auto").run(pts)
+    assert len(one.planes) == 1
+    assert not any(1.05 < x < 1.12 and -0.2 < y < -0.13 for x, y, _ in one.centroids())   # the riser holds it
+    assert max(len(c) for c in one.full_clusters) > 20_000
+
+
 @pytest.mark.parametrize("points_per_voxel, expected", [(2, 2), (4, 2), (6, 3), (9, 3)])
 def test_the_voxel_minimum_follows_the_density(points_per_voxel, expected):
     pipe = PerceptionPipeline(PipelineConfig(), backend="auto")

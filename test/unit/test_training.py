@@ -348,7 +348,7 @@ def test_command_line_errors(tmp_path, capsys):
     assert not (tmp_path / "x.npz").exists()
 
 
-@pytest.mark.parametrize("script", ["feature_capture.py", "train_svm.py"])
+@pytest.mark.parametrize("script", ["feature_capture.py", "train_svm.py", "tune_pipeline.py"])
 def test_scripts_help(script):
     env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
     proc = subprocess.run([sys.executable, str(REPO / "scripts" / script), "--help"], env=env,

@@ -29,11 +29,15 @@ class SegmentationScore:
         return len(self.found_once) == self.n_objects and len(self.clusters) == self.n_objects
 
 
-def score_clusters(result, labels, n_objects) -> SegmentationScore:
-    """labels: (N,) ground truth of the points given to run(); objects are labelled 1..n_objects."""
+def score_clusters(result, labels, n_objects, full_resolution=False) -> SegmentationScore:
+    """labels: (N,) ground truth of the points given to run(); objects are labelled 1..n_objects.
+    full_resolution: count every input point a cluster stands for (cluster_members: what its pick centroid is the
+    mean of, comparable with an object's point count in the cloud) instead of one point per voxel
+    (cluster_sources)."""
     labels = np.asarray(labels)
     scores = []
-    for source, centroid in zip(result.cluster_sources, result.centroids()):
+    per_cluster = result.cluster_members if full_resolution else result.cluster_sources
+    for source, centroid in zip(per_cluster, result.centroids()):
         values, counts = np.unique(labels[source], return_counts=True)
         best = int(np.argmax(counts))
         scores.append(ClusterScore(len(source), int(values[best]), float(counts[best] / len(source)), centroid,

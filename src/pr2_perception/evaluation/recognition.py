@@ -12,6 +12,9 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from ..labels import UNKNOWN_LABEL
+from ..perception.cloud import PointColumns
+from ..perception.pipeline import PerceptionPipeline
+from ..perception.voxels import first_per_voxel
 
 
 @dataclass
@@ -35,9 +38,21 @@ class RecognitionScore:
         return self
 
 
-def visible_objects(clean_frame, body_names, names, min_visible_points=30, crop=None):
+def crop_mask(config):
+    """points -> mask of the points the PipelineConfig's passthrough keeps (the pipeline's own crop)."""
+    def mask(points):
+        keep = np.zeros(len(points), dtype=bool)
+        keep[PerceptionPipeline._crop(PointColumns.of_array(points), config.passthrough)] = True
+        return keep
+    return mask
+
+
+def visible_objects(clean_frame, body_names, names, min_visible_points=30, crop=None, min_voxels=None,
+                    leaf_size_m=0.01):
     """name -> (visible surface centroid (3,), point count) of each named object seen in a noise-free frame;
-    crop(points) -> mask limits it to what the pipeline's crop keeps."""
+    crop(points) -> mask limits it to what the pipeline's crop keeps. min_voxels: the object must also cover that
+    many voxels of leaf_size_m (give the pipeline's min_cluster_size: less than that, no cluster could hold it;
+    measured in clutter, such objects show 40-50 points, a 2 x 2 cm corner behind another object)."""
     points, body = clean_frame.points, clean_frame.body
     if crop is not None:
         keep = crop(points)
@@ -46,8 +61,11 @@ def visible_objects(clean_frame, body_names, names, min_visible_points=30, crop=
     out = {}
     for name in names:
         mask = body == by_name.get(name, -999)
-        if int(mask.sum()) >= min_visible_points:
-            out[name] = (points[mask, :3].astype(np.float64).mean(axis=0), int(mask.sum()))
+        if int(mask.sum()) < min_visible_points:
+            continue
+        if min_voxels and len(first_per_voxel(points[mask, :3], leaf_size_m)) < min_voxels:
+            continue
+        out[name] = (points[mask, :3].astype(np.float64).mean(axis=0), int(mask.sum()))
     return out
 
 

@@ -67,7 +67,7 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
     """Pipeline([scale, svc]) with string labels; feature_config is what X is computed with (None: the default)."""
 
     def __init__(self, feature_config=None, kernel=DEFAULT_KERNEL, C=DEFAULT_C, gamma=DEFAULT_GAMMA,
-                 class_weight=None, random_state=0, novelty_margin=1.5, size_ratio=1.1, size_margin_m=0.01,
+                 class_weight=None, random_state=0, novelty_margin=1.3, size_ratio=1.1, size_margin_m=0.01,
                  histogram_map=DEFAULT_HISTOGRAM_MAP):
         self.feature_config = feature_config
         self.kernel = kernel

@@ -58,10 +58,15 @@ class PassthroughLimit(_Config):
 
 @dataclass(frozen=True)
 class PlaneConfig(_Config):
-    """RANSAC plane fit separating the table (inliers) from the objects."""
+    """RANSAC plane fit separating the table (inliers) from the objects. With max_planes > 1 (a two-tier table, a
+    shelf) the biggest plane is removed and the next one fitted on what is left, up to max_planes, while a plane
+    keeps at least extra_min_inliers points: far more than any object's face (measured: the biggest face of the
+    course's objects, snacks' front, is about 370 points at the 1 cm leaf), so only tiers and their risers go."""
     distance_threshold_m: float = spec(0.01, gt=0, doc="RANSAC inlier distance to the table plane (m)")
     max_iterations: int = spec(100, ge=1, doc="RANSAC iterations")
     min_inliers: int = spec(100, ge=3, doc="fewer inliers: no table plane")
+    max_planes: int = spec(1, ge=1, doc="planes removed in turn, biggest first (more than 1: tiers, shelves)")
+    extra_min_inliers: int = spec(800, ge=3, doc="a plane after the first needs this many inliers")
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,8 @@ class PipelineResult:
     full_clusters: List[np.ndarray] = field(default_factory=list)    # per cluster: those input points (M'_i,4)
     stage_sources: Dict[str, np.ndarray] = field(default_factory=dict)  # stage -> source index of each point
     plane: Optional[np.ndarray] = None                               # (a, b, c, d), unit normal, or None
+    planes: List[np.ndarray] = field(default_factory=list)           # every plane removed, biggest first
+    cluster_planes: List[Optional[np.ndarray]] = field(default_factory=list)  # per cluster: the plane it stands on
     stages: Dict[str, np.ndarray] = field(default_factory=dict)
     timings: Dict[str, float] = field(default_factory=dict)
     reason: Optional[str] = None                                     # why the result is empty or partial
@@ -191,6 +193,8 @@ class PerceptionPipeline:
         if plane is not None and len(inliers) >= plane_cfg.min_inliers:
             is_table[inliers] = True
             result.plane = plane
+            result.planes.append(plane)
+            self._more_planes(cloud, is_table, result)
         else:
             result.reason = (f"no table plane found ({len(inliers)} inliers, "
                              f"plane.min_inliers is {plane_cfg.min_inliers}); clustering all points")
@@ -204,7 +208,9 @@ class PerceptionPipeline:
         cfg = self.config.clustering
         clusters = euclidean_clusters(
             result.objects, cfg.cluster_tolerance_m, cfg.min_cluster_size, cfg.max_cluster_size)
-        clusters, result.dropped = self._objects_only(result.objects, clusters, result.plane)
+        supports = [self._support(result.objects[idx], result.planes) for idx in clusters]
+        clusters, supports, result.dropped = self._objects_only(result.objects, clusters, supports)
+        result.cluster_planes = supports
         result.clusters = [result.objects[idx] for idx in clusters]
         result.cluster_sources = [objects_source[idx] for idx in clusters]
         result.stages["cluster"] = np.vstack(result.clusters) if clusters else _EMPTY
@@ -217,20 +223,49 @@ class PerceptionPipeline:
         result.timings["clustering"] = time.perf_counter() - tick
 
 
-    def _objects_only(self, objects, clusters, plane):
-        """(the clusters that can be objects, [(why a cluster was dropped, its size)]), see ObjectFilterConfig."""
+    def _more_planes(self, cloud, is_table, result):
+        """Planes after the first (PlaneConfig.max_planes), each fitted on the points no plane has taken yet."""
+        cfg = self.config.plane
+        while len(result.planes) < cfg.max_planes:
+            rest = np.flatnonzero(~is_table)
+            if len(rest) < cfg.extra_min_inliers:
+                return
+            plane, inliers = self.backend.segment_plane(cloud[rest], cfg.distance_threshold_m, cfg.max_iterations)
+            if plane is None or len(inliers) < cfg.extra_min_inliers:
+                return
+            is_table[rest[inliers]] = True
+            result.planes.append(plane)
+
+    @staticmethod
+    def _support(cluster, planes):
+        """The plane a cluster stands on: of the horizontal planes (normal within 15 deg of z) below its bottom
+        (2 cm tolerance), the nearest; the first plane when none is (one plane: always the table)."""
+        if len(planes) <= 1:
+            return planes[0] if planes else None
+        xyz = cluster[:, :3].astype(np.float64)
+        best, gap = planes[0], np.inf
+        for plane in planes:
+            up = plane if plane[2] >= 0 else -plane
+            if up[2] < np.cos(np.radians(15)):
+                continue
+            bottom = float(np.percentile(xyz @ up[:3] + up[3], 2))
+            if -0.02 <= bottom < gap:
+                best, gap = plane, bottom
+        return best
+
+    def _objects_only(self, objects, clusters, supports):
+        """(the clusters that can be objects, their supporting planes, [(why a cluster was dropped, its size)]),
+        see ObjectFilterConfig."""
         cfg = self.config.object_filter
         if not cfg.enabled:
-            return clusters, []
-        if plane is not None:
-            up = plane if plane[2] >= 0 else -plane               # heights above the table, not below it
-            height = objects[:, :3].astype(np.float64) @ up[:3] + up[3]
+            return clusters, supports, []
         sides = [limit for limit in self.config.passthrough if limit.axis != "z"]
-        kept, dropped = [], []
-        for idx in clusters:
+        kept, kept_supports, dropped = [], [], []
+        for idx, plane in zip(clusters, supports):
             why = None
             if plane is not None:
-                top = float(np.percentile(height[idx], 98))
+                up = plane if plane[2] >= 0 else -plane               # heights above the table, not below it
+                top = float(np.percentile(objects[idx, :3].astype(np.float64) @ up[:3] + up[3], 98))
                 if top < cfg.min_height_m:
                     why = f"too flat: its top is {top * 1000:.0f} mm above the table plane"
             for limit in sides:
@@ -240,9 +275,10 @@ class PerceptionPipeline:
                     why = f"cut by the crop's {limit.axis} limits"
             if why is None:
                 kept.append(idx)
+                kept_supports.append(plane)
             else:
                 dropped.append((why, len(idx)))
-        return kept, dropped
+        return kept, kept_supports, dropped
 
 
 def _expand_clusters(clusters, object_rows, n_current, owner):

@@ -69,10 +69,11 @@ class ObjectRecognizer:
         recognition.timings["classify"] = time.perf_counter() - tick
         tick = time.perf_counter()
         splitter = ClusterSplitter(pipeline, self.classifier, self.min_confidence)
-        for label, conf, cluster, full, members, is_colourless, is_larger in zip(
-                labels, confidence, result.clusters, result.full_clusters, result.cluster_members, colourless, larger):
+        for label, conf, cluster, full, members, plane, is_colourless, is_larger in zip(
+                labels, confidence, result.clusters, result.full_clusters, result.cluster_members,
+                result.cluster_planes, colourless, larger):
             tried = not is_colourless and splitter.should_try(label, conf, len(full), is_larger)
-            parts = splitter.split(full, result.plane, labelled=label != UNKNOWN_LABEL) if tried else None
+            parts = splitter.split(full, plane, labelled=label != UNKNOWN_LABEL) if tried else None
             if parts is None:
                 recognition.objects.append(_recognized(str(label), float(conf), cluster, full, members))
                 continue

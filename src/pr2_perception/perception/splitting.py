@@ -21,12 +21,13 @@ just above the plane that bridge the gap at the objects' feet):
    in one plane.
 
 A cluster that had a label is split only when every part is then confidently an object (not novel). A cluster that
-was unknown keeps the parts the classifier names, at least two, and splits its unnamed parts again (max_depth), so
-five objects in one cluster come apart in steps. Pieces given one label are joined back unless together they lose
-it (larger than that object ever was: then they are two of it; but two of one kind from colour cuts alone are no
-split), an unnamed piece joins a named neighbour that keeps its label with it, and a part nothing can name stays
-unknown. Parts are downsampled exactly as the pipeline downsamples a cloud (voxels.downsample, the same leaf and
-density-following minimum), so their features are the features the classifier was trained on.
+was unknown keeps the parts the classifier names and splits its unnamed parts again (max_depth), so five objects in
+one cluster come apart in steps, and an object merged with something never trained on (a distractor) comes out
+named beside an unknown part. Pieces given one label are joined back unless together they lose it (larger than
+that object ever was: then they are two of it), an unnamed piece joins a named neighbour that keeps its label with
+it, and a part nothing can name stays unknown. A colour cut (the weakest evidence) counts only when it names two
+different objects. Parts are downsampled exactly as the pipeline downsamples a cloud (voxels.downsample, the same
+leaf and density-following minimum), so their features are the features the classifier was trained on.
 """
 from dataclasses import dataclass
 from typing import List, Optional
@@ -92,10 +93,10 @@ class ClusterSplitter:
                 for piece in deeper or [part]:
                     (unnamed if piece.label == UNKNOWN_LABEL else out).append(piece)
             out = self._same_labels_joined(full_cluster, out)
-            if len(out) < 2:
-                continue    # one object named, and the rest of it unnamed: a bit cut off, not several objects
-            if kind == "colour" and len({p.label for p in out}) < len(out):
-                continue    # cuts through one colour are no evidence of two objects of one kind: keep it whole
+            if kind == "colour" and (len(out) < 2 or len({p.label for p in out}) < len(out)):
+                # a colour cut is weak evidence: one object named and the rest unnamed is a bit cut off it, two of
+                # one kind may be one object cut through; only two different objects named make it a split
+                continue
             return self._joined_back(full_cluster, out, unnamed)
         return None
 
