@@ -13,7 +13,7 @@ message, filter, segment, cluster, features, classify, and build (and serialise)
 Also: a scaling set (about 100k, 320k, 650k and 1.3M points) with the default backend, whose ms per 100k points
 should stay flat if the cost grows linearly; the seed write-up's pcl_callback (bench/seed_style.py: per-point
 read_points loops, SOR first on the whole cloud, its parameters) on the same 640x480 frame as a ratio; and
-`--record DIR` writes the 640x480 message for bench/pclros_bench.sh (Debian's pcl_ros nodelets on the same cloud).
+`--record DIR` writes the 640x480 message for bench/pclros_bench.py (Debian's pcl_ros nodelets on the same cloud).
 """
 import argparse
 import io
@@ -82,7 +82,7 @@ def main(argv=None):
     parser.add_argument("--no-scaling", action="store_true")
     parser.add_argument("--no-seed", action="store_true", help="skip the seed-style comparison (~10 s a frame)")
     parser.add_argument("--record", metavar="DIR", help="write the 640x480 message (cloud_640x480.bin) for "
-                        "bench/pclros_bench.sh")
+                        "bench/pclros_bench.py")
     args = parser.parse_args(argv)
     if not os.path.isfile(args.model):
         sys.exit(f"callback_bench: no model at {args.model}: `make demo` trains one, or pass --model")
