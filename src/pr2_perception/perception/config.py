@@ -112,8 +112,10 @@ class SplittingConfig(_Config):
     min_patch_voxels: int = spec(30, ge=1, doc="fine voxels a component or patch needs to be a part of its own")
     cut_directions: int = spec(4, ge=0, doc="an unknown cluster: straight cuts tried, one per direction, where "
                                "the colours differ most (0: none)")
-    max_depth: int = spec(3, ge=1, doc="unknown parts are split again, down to this depth")
-    join_within_m: float = spec(0.05, ge=0, doc="an unknown cluster this close to a labelled one joins it if "
+    max_depth: int = spec(4, ge=1, doc="parts that may still hold several objects are split again, to this depth")
+    # an object behind a narrower one comes out in two pieces as far apart as the one in front is wide (measured
+    # in clutter: 2.2-5.8 cm); the classifier has the last word, so reaching further only costs a few more tries
+    join_within_m: float = spec(0.08, ge=0, doc="an unknown cluster this close to a labelled one joins it if "
                                 "together they keep its label: an object split in two by one in front (m; 0: off)")
 
 

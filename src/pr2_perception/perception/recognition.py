@@ -72,8 +72,8 @@ class ObjectRecognizer:
         for label, conf, cluster, full, members, plane, is_colourless, is_larger in zip(
                 labels, confidence, result.clusters, result.full_clusters, result.cluster_members,
                 result.cluster_planes, colourless, larger):
-            tried = not is_colourless and splitter.should_try(label, conf, len(full), is_larger)
-            parts = splitter.split(full, plane, labelled=label != UNKNOWN_LABEL) if tried else None
+            tried = not is_colourless and splitter.should_try(label, conf, len(cluster), is_larger)
+            parts = splitter.split(full, plane, cuts=label == UNKNOWN_LABEL or is_larger) if tried else None
             if parts is None:
                 recognition.objects.append(_recognized(str(label), float(conf), cluster, full, members))
                 continue

@@ -16,18 +16,18 @@ just above the plane that bridge the gap at the objects' feet):
    per voxel rather than per supervoxel edge). Measured on the touching layouts' merged clusters of seeds 0-11:
    11 of 13 come apart into one pure patch per object, against 0 of 13 for LCCP's per-edge test on these voxels
    (the normals on both sides of a crease are blended, so no single edge looks concave enough);
-3. for a cluster nothing could name only: straight cuts across the footprint, one per direction, where the colours
-   on the two sides differ most (colour_cuts): objects that touch without a crease, side by side with their fronts
-   in one plane.
+3. for a cluster nothing could name, or one larger than its label ever was: straight cuts across the footprint, one
+   per direction, where the colours on the two sides differ most (colour_cuts): objects that touch without a crease,
+   side by side with their fronts in one plane.
 
-A cluster that had a label is split only when every part is then confidently an object (not novel). A cluster that
-was unknown keeps the parts the classifier names and splits its unnamed parts again (max_depth), so five objects in
-one cluster come apart in steps, and an object merged with something never trained on (a distractor) comes out
-named beside an unknown part. Pieces given one label are joined back unless together they lose it (larger than
-that object ever was: then they are two of it), an unnamed piece joins a named neighbour that keeps its label with
-it, and a part nothing can name stays unknown. A colour cut (the weakest evidence) counts only when it names two
-different objects. Parts are downsampled exactly as the pipeline downsamples a cloud (voxels.downsample, the same
-leaf and density-following minimum), so their features are the features the classifier was trained on.
+A split keeps the parts the classifier names and splits its parts that may still hold several objects again
+(max_depth), so five objects in one cluster come apart in steps, and an object merged with something never trained
+on (a distractor) comes out named beside an unknown part. Pieces given one label are joined back unless together
+they lose it (larger than that object ever was: then they are two of it), an unnamed piece joins a named neighbour
+that keeps its label with it, and a part nothing can name stays unknown. A colour cut (the weakest evidence) counts
+only when it names two different objects. Parts are downsampled exactly as the pipeline downsamples a cloud
+(voxels.downsample, the same leaf and density-following minimum), so their features are the features the classifier
+was trained on.
 """
 from dataclasses import dataclass
 from typing import List, Optional
@@ -65,31 +65,32 @@ class ClusterSplitter:
     def config(self):
         return self.pipeline.config
 
-    def should_try(self, label, confidence, n_points, larger_than_trained=False):
-        """Whether a cluster with this label and confidence may hold several objects (see the module docstring)."""
+    def should_try(self, label, confidence, n_voxels, larger_than_trained=False):
+        """Whether a cluster (n_voxels: its downsampled size) with this label and confidence may hold several
+        objects (see the module docstring); two objects need at least twice the smallest cluster's voxels."""
         cfg = self.config.splitting
-        return (cfg.enabled and n_points >= 2 * self.config.clustering.min_cluster_size
+        return (cfg.enabled and n_voxels >= 2 * self.config.clustering.min_cluster_size
                 and (label == UNKNOWN_LABEL or confidence < cfg.split_below_confidence or larger_than_trained))
 
-    def split(self, full_cluster, plane, labelled=False) -> Optional[List[Part]]:
-        """Parts of a cluster that holds several objects. labelled: the whole cluster had a label, so every part
-        must be confidently a different object; otherwise unnamed parts may stay (as unknown) and are split again."""
+    def split(self, full_cluster, plane, cuts=True) -> Optional[List[Part]]:
+        """Parts of a cluster that holds several objects, or None. cuts: colour cuts may be tried too (weak
+        evidence: for a cluster nothing could name, or larger than its label ever was)."""
         rows = self._above_skirt(full_cluster, plane, self.config.splitting.table_skirt_m)
-        return self._resolve(full_cluster, rows, strict=labelled, depth=0)
+        return self._resolve(full_cluster, rows, cuts, depth=0)
 
-    def _resolve(self, full_cluster, rows, strict, depth):
+    def _resolve(self, full_cluster, rows, cuts, depth):
         cfg = self.config.splitting
-        for kind, partition in self._candidates(full_cluster, rows, cfg, cuts=not strict):
+        for kind, partition in self._candidates(full_cluster, rows, cfg, cuts):
             parts = self._same_labels_joined(full_cluster, self._labelled(partition, full_cluster))
-            named = [p for p in parts if p.label != UNKNOWN_LABEL]
-            if len(parts) < 2 or not named or (strict and len(named) < len(parts)):
+            if len(parts) < 2 or all(p.label == UNKNOWN_LABEL for p in parts):
                 continue
             out, unnamed = [], []
             for part in parts:    # a part may still hold several objects: split it again, as its own cluster
                 deeper = None
-                if depth + 1 < cfg.max_depth and self.should_try(part.label, part.confidence, len(part.rows),
+                if depth + 1 < cfg.max_depth and self.should_try(part.label, part.confidence, len(part.cluster),
                                                                  part.larger_than_trained):
-                    deeper = self._resolve(full_cluster, part.rows, part.label != UNKNOWN_LABEL, depth + 1)
+                    deeper = self._resolve(full_cluster, part.rows, part.label == UNKNOWN_LABEL
+                                           or part.larger_than_trained, depth + 1)
                 for piece in deeper or [part]:
                     (unnamed if piece.label == UNKNOWN_LABEL else out).append(piece)
             out = self._same_labels_joined(full_cluster, out)
@@ -97,7 +98,9 @@ class ClusterSplitter:
                 # a colour cut is weak evidence: one object named and the rest unnamed is a bit cut off it, two of
                 # one kind may be one object cut through; only two different objects named make it a split
                 continue
-            return self._joined_back(full_cluster, out, unnamed)
+            result = self._joined_back(full_cluster, out, unnamed)
+            if len(result) >= 2:   # else every piece went back to one object: no split
+                return result
         return None
 
     def _same_labels_joined(self, full_cluster, parts):
