@@ -11,7 +11,7 @@ help:
 	@echo "             (MODEL=, MODELS_DIR=, CAPTURES=, SCENES=, RESULTS=)"
 	@echo "make pipeline-demo - the pipeline alone on a synthetic tabletop frame"
 	@echo "make test   - install what is missing, build, run every test (unit + rostest)"
-	@echo "make bench  - pipeline benchmark table (both backends)"
+	@echo "make bench  - the whole perception callback per backend and resolution (bench/callback_bench.py)"
 	@echo "make setup  - only install dependencies (apt, venv);  make build - only build the workspace"
 
 setup:
@@ -37,7 +37,7 @@ unit: build
 	@bash tools/run_tests.sh test/unit $(TEST_ARGS)
 
 bench: build
-	@source tools/env.sh && OMP_NUM_THREADS=1 python3 bench/pipeline_bench.py $(BENCH_ARGS)
+	@source tools/env.sh && OMP_NUM_THREADS=1 python3 bench/callback_bench.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(WS) results
