@@ -26,6 +26,7 @@ catkin_install_python(PROGRAMS
   scripts/perception_node
   scripts/pr2_sim
   scripts/render_scene
+  scripts/run_challenge
   scripts/run_pipeline
   scripts/synthetic_camera
   scripts/train_svm.py

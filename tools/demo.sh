@@ -3,7 +3,8 @@
 # pick_place_project.launch), wait for output_<n>.yaml, then score everything against the simulator's truth.
 # Variables: MODEL= (an existing model), MODELS_DIR= (another model library), CAPTURES= (per object, default 50),
 # SCENES= (default "1 2 3"), RESULTS= (default results/), JOBS= (capture processes, default 2),
-# SCENE_TIMEOUT= (seconds per scene, default 420), EXECUTE= (1: pick and place after the YAML, default; 0: YAML only).
+# SCENE_TIMEOUT= (seconds per scene, default 420), EXECUTE= (1: pick and place after the YAML, default; 0: YAML only),
+# CHALLENGE= (1: also the challenge world, in-process: scripts/run_challenge, default; 0: skip it).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 source tools/env.sh
@@ -70,5 +71,9 @@ PY
 done
 
 python3 scripts/evaluate_scenes --model "$MODEL" --results "$RESULTS" --scenes $SCENES "${models_arg[@]}" || status=1
+if [ "${CHALLENGE:-1}" = 1 ]; then
+  echo "[demo] the challenge world: scripts/run_challenge (turn to each side, recognise, merge, output_challenge.yaml)"
+  python3 scripts/run_challenge --model "$MODEL" --results "$RESULTS" "${models_arg[@]}" || status=1
+fi
 echo "[demo] results in $RESULTS: output_<n>.yaml, scene_<n>_clusters.png, confusion matrices, summary.json"
 exit $status

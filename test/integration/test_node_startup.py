@@ -32,7 +32,8 @@ def test_pr2_sim_bad_params_are_fatal_and_clear(master, params, expected):
 
 
 @pytest.mark.parametrize("script", ["pr2_sim", "perception_node", "synthetic_camera", "run_pipeline", "render_scene",
-                                    "evaluate_scenes", "feature_capture.py", "train_svm.py"])
+                                    "evaluate_scenes", "feature_capture.py", "train_svm.py", "tune_pipeline.py",
+                                    "run_challenge"])
 def test_help_without_master(script):
     env = dict(os.environ, ROS_MASTER_URI="http://127.0.0.1:9")  # nothing listens there
     proc = _run(env, script, "--help", timeout=60)

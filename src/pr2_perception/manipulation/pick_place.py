@@ -151,11 +151,12 @@ def send_to_yaml(path, dict_list) -> Path:
     return path
 
 
-def write_output_yaml(test_scene_num, directory, dict_list) -> Path:
-    """send_to_yaml to <directory>/output_<scene>.yaml, but never over another scene's result: an existing file is
-    replaced only when every entry in it is for this scene (PickListError otherwise, the file untouched)."""
+def write_output_yaml(test_scene_num, directory, dict_list, filename=None) -> Path:
+    """send_to_yaml to <directory>/output_<scene>.yaml (or <directory>/<filename>: the challenge's
+    output_challenge.yaml), but never over another scene's result: an existing file is replaced only when every
+    entry in it is for this scene (PickListError otherwise, the file untouched)."""
     scene = checked_scene_num(test_scene_num)
-    path = output_filename(scene, directory)
+    path = Path(directory) / filename if filename else output_filename(scene, directory)
     if path.exists():
         data = read_yaml(path, PickListError, "output file")
         entries = data.get("object_list") if isinstance(data, dict) else None

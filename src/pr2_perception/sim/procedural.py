@@ -24,7 +24,7 @@ import numpy as np
 
 from .model_mesh import Mesh, cache_root, publish_dir, write_mtl, write_obj
 
-GENERATOR_VERSION = 3
+GENERATOR_VERSION = 5  # 5: twin_table (4 is taken by a branch that changes the fixtures)
 
 MAIN_TABLE_TOP_Z = 0.61
 MAIN_TABLE_TOP = (0.54, 0.91)      # (x, y) of the top
@@ -32,6 +32,13 @@ SIDE_TABLE_TOP_Z = 0.40            # a dropbox standing on it has its rim at 0.6
 SIDE_TABLE_TOP = (0.40, 0.70)
 DROPBOX_SIZE = (0.30, 0.60, 0.20)  # outer (x, y, z); open at the top
 DROPBOX_WALL = 0.01
+# The challenge world's two-tier table, in its model frame (placed at (0.6, 0, 0) yaw pi, as the course's
+# challenge.world places twin_table): a wing on each side of the robot, a lower tier the full depth of the wing and
+# an upper shelf over its outer part, high enough above the lower tier for the course's objects standing under its
+# edge (the course puts biscuits 0.78 m out on the lower tier and glue 0.88 m out on the upper one).
+TWIN_TIERS_Z = (0.55, 0.825)
+TWIN_WING_X = (0.35, 1.15)               # depth of both wings (model x); world x -0.55 ... 0.25
+TWIN_WING_Y = (0.42, 0.845, 1.25)        # |y| of a wing's inner edge, of the upper shelf's inner edge, outer edge
 CELL = 256                         # texture pixels per box face
 
 
@@ -377,6 +384,30 @@ def _table(root, name, top_xy, top_z, thickness, leg, seed):
     _write_model(os.path.join(root, name), mesh, _furniture_texture(seed, (30, 0.35, 0.55)), side)
 
 
+def _twin_table(root, thickness=0.03, shelf_thickness=0.01, leg=0.04):
+    """The challenge's two-tier table (TWIN_*): per wing a lower slab on four legs and an upper shelf held by two
+    legs at its outer edge. The shelf is thin and has no legs at its inner edge: the camera sees that edge, and a
+    thicker front face or a post there would be a cluster standing on the lower tier, which no plane fit removes."""
+    (x0, x1), (y_in, y_mid, y_out) = TWIN_WING_X, TWIN_WING_Y
+    low, high = TWIN_TIERS_Z
+    surface, legs_uv = (2 / 256, 2 / 256, 126 / 256, 254 / 256), (130 / 256, 2 / 256, 254 / 256, 254 / 256)
+    xs = (x0 + leg / 2, x1 - leg / 2)
+    parts = []
+    for s in (-1, 1):
+        parts.append(((x1 - x0, y_out - y_in, thickness), ((x0 + x1) / 2, s * (y_in + y_out) / 2, low - thickness / 2),
+                      surface))
+        parts += [((leg, leg, low - thickness), (x, s * y, (low - thickness) / 2), legs_uv)
+                  for x in xs for y in (y_in + leg / 2, y_out - leg / 2)]
+        parts.append(((x1 - x0, y_out - y_mid, shelf_thickness),
+                      ((x0 + x1) / 2, s * (y_mid + y_out) / 2, high - shelf_thickness / 2), surface))
+        length = high - shelf_thickness - low
+        parts += [((leg, leg, length), (x, s * (y_out - leg / 2), low + length / 2), legs_uv) for x in xs]
+    mesh = Mesh.concat([box_mesh(size, c, lambda f, uv=uv: uv) for size, c, uv in parts])
+    side = {"mass": 40.0, "static": True, "friction": 0.8,
+            "collision": [{"box": list(size), "xyz": list(c)} for size, c, _ in parts]}
+    _write_model(os.path.join(root, "twin_table"), mesh, _furniture_texture(23, (30, 0.35, 0.55)), side)
+
+
 def _dropbox(root):
     """Open box: a bottom and four thin walls, hollow so objects fall in; collision = the five walls."""
     sx, sy, sz = DROPBOX_SIZE
@@ -399,10 +430,11 @@ def generate(root):
         _write_object(root, name)
     _table(root, "table", MAIN_TABLE_TOP, MAIN_TABLE_TOP_Z, 0.04, 0.05, 21)
     _table(root, "side_table", SIDE_TABLE_TOP, SIDE_TABLE_TOP_Z, 0.03, 0.04, 22)
+    _twin_table(root)
     _dropbox(root)
 
 
-BUILTIN_NAMES = tuple(DESIGNS) + ("table", "side_table", "dropbox")
+BUILTIN_NAMES = tuple(DESIGNS) + ("table", "side_table", "twin_table", "dropbox")
 
 
 def builtin_library_dir(cache_dir=None):

@@ -1,0 +1,16 @@
+# The course's optional challenge world (challenge.world; ../shared/reference.md): one two-tier table wrapping
+# round the robot, four objects on each side on both tiers, none in front, so the robot must turn to see them.
+# The course's world has no dropboxes; config/dropbox_challenge.yaml places them in front of the robot.
+name: challenge
+test_scene_num: 4
+fixtures:
+  - {name: twin_table, model: twin_table, position: [0.6, 0.0, 0.0], yaw: 3.14159}
+objects:
+  - {name: biscuits, model: biscuits, position: [-0.354, 0.779, 0.550]}
+  - {name: book, model: book, position: [-0.032, 0.709, 0.550]}
+  - {name: eraser, model: eraser, position: [-0.212, 0.558, 0.555]}
+  - {name: glue, model: glue, position: [-0.286, 0.876, 0.824]}
+  - {name: snacks, model: snacks, position: [-0.096, -0.666, 0.548]}
+  - {name: soap, model: soap, position: [0.108, -0.948, 0.825]}
+  - {name: soap2, model: soap2, position: [-0.293, -0.628, 0.552]}
+  - {name: sticky_notes, model: sticky_notes, position: [-0.222, -0.973, 0.825]}

@@ -1,0 +1,152 @@
+"""`run_challenge`: the course's optional challenge world in-process. The robot turns (under physics, the world
+joint driven as /pr2/world_joint_controller would) to each heading, recognises what is ahead with several planes
+removed, merges the views into one world-frame list, and writes output_challenge.yaml for the challenge pick list.
+Then, apart from all that, the result is judged against the simulator's truth and printed."""
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic import atomic_write_text
+from ..evaluation.scenes import annotate, judge_output
+from ..manipulation.pick_list import read_dropboxes, read_pick_list
+from ..manipulation.pick_place import Detection, plan_pick_place, write_output_yaml
+from ..perception.config import PipelineConfig
+from ..perception.model_file import load_model
+from ..perception.pipeline import PerceptionPipeline
+from ..perception.recognition import ObjectRecognizer
+from ..perception.views import merge_views, seen_in_world, to_heading_frame
+from ..resources import config_path, results_dir
+from ..sim.camera_config import CameraConfig
+from ..sim.world import Simulator
+from ..validation import InputError
+
+OUTPUT_NAME = "output_challenge.yaml"
+TURN_TOLERANCE_RAD = 0.01
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(
+        prog="run_challenge",
+        description="Run the challenge world (a two-tier table round the robot, objects on both sides): turn to "
+                    "each heading, recognise, merge the views, write output_challenge.yaml, then judge it against "
+                    "the simulator's truth.")
+    parser.add_argument("--model", default=str(results_dir() / "model.npz"), help="trained model (.npz)")
+    parser.add_argument("--world", default="challenge", help="world name or file (default: %(default)s)")
+    parser.add_argument("--config", default=str(config_path("perception_challenge.yaml")),
+                        help="pipeline YAML, crop in the heading's frame (default: %(default)s)")
+    parser.add_argument("--pick-list", default=str(config_path("pick_list_challenge.yaml")))
+    parser.add_argument("--dropbox", default=str(config_path("dropbox_challenge.yaml")))
+    parser.add_argument("--headings-deg", type=float, nargs="+", default=[90.0, -90.0],
+                        help="headings the robot turns to, degrees, 0 = facing +x (default: %(default)s)")
+    parser.add_argument("--results", default=str(results_dir()), help="where output_challenge.yaml, the PNGs and "
+                        "challenge_summary.json go (default: %(default)s)")
+    parser.add_argument("--models-dir", action="append", default=[], help="another model library")
+    parser.add_argument("--min-confidence", type=float, default=0.6)
+    parser.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
+    return parser
+
+
+def turn_to(sim, yaw_rad, timeout_s=15.0):
+    """Drive the world joint to yaw_rad under stepSimulation; the heading reached (the caller checks it)."""
+    sim.robot.command_world_yaw(yaw_rad)
+    waited = 0.0
+    while abs(sim.robot.world_yaw() - yaw_rad) > TURN_TOLERANCE_RAD and waited < timeout_s:
+        sim.step(0.1)
+        waited += 0.1
+    sim.step(0.3)   # let the arms and anything they brushed settle
+    return sim.robot.world_yaw()
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        classifier = load_model(args.model)
+        recognizer = ObjectRecognizer(PerceptionPipeline(PipelineConfig.from_yaml(args.config)), classifier,
+                                      args.min_confidence)
+        dropboxes = read_dropboxes(args.dropbox)
+        pick_list = read_pick_list(args.pick_list, dropboxes)
+    except InputError as exc:
+        print(f"run_challenge: {exc}", file=sys.stderr)
+        return 2
+    results = Path(args.results)
+    results.mkdir(parents=True, exist_ok=True)
+    camera = CameraConfig()
+    with Simulator(models_dirs=args.models_dir, camera=camera, seed=args.seed) as sim:
+        try:
+            before = sim.load_scene(args.world)
+        except InputError as exc:
+            print(f"run_challenge: {exc}", file=sys.stderr)
+            return 2
+        scene_num = sim.scene.test_scene_num or 4
+        views, truth_views = [], []
+        for heading in args.headings_deg:
+            target = math.radians(heading)
+            reached = turn_to(sim, target)
+            if abs(reached - target) > 5 * TURN_TOLERANCE_RAD:
+                print(f"run_challenge: the robot stopped at {math.degrees(reached):.1f} deg on its way to "
+                      f"{heading:.1f} deg (blocked?)", file=sys.stderr)
+                return 1
+            frame = sim.capture()
+            recognition = recognizer.recognize(to_heading_frame(frame.points, reached))
+            views.append(seen_in_world(recognition, reached))
+            annotate(frame, recognition, results / f"challenge_{heading:+.0f}deg.png", camera.width)
+            print(f"heading {heading:+.0f} deg: " + (", ".join(f"{o.label} {o.confidence:.2f}"
+                                                             for o in recognition.objects) or "nothing")
+                  + f" ({recognition.timings['total'] * 1000:.0f} ms)")
+            truth_views.append(_clean_view_points(sim))   # evaluation only, after perception has run
+        merged = merge_views(views)
+        detections = [Detection(o.label, o.points, o.confidence) for o in merged]
+        plan = plan_pick_place(scene_num, pick_list, dropboxes, detections)
+        try:
+            path = write_output_yaml(scene_num, results, plan.yaml_dicts(), filename=OUTPUT_NAME)
+        except InputError as exc:
+            print(f"run_challenge: {exc}", file=sys.stderr)
+            return 1
+        print(f"wrote {path}: {len(plan.requests)} of {len(pick_list)} pick-list items")
+        moved = _moved_objects(before, sim.object_states())
+
+    truth = _best_view_centroids(truth_views)
+    score = judge_output(path, scene_num, pick_list, dropboxes, truth)
+    summary = dict(score.summary(), world=str(args.world), headings_deg=list(args.headings_deg),
+                   knocked_by_turning=moved)
+    atomic_write_text(results / "challenge_summary.json", json.dumps(summary, indent=2) + "\n")
+    print_table(summary)
+    # a confident wrong answer fails the run; an item left unknown is reported, as in the other scenes' tables
+    return 0 if summary["wrong_labels"] == 0 and not moved else 1
+
+
+def _clean_view_points(sim):
+    """(object name -> its clean camera points) for the current view: ground truth, for judging only."""
+    frame = sim.capture(noise=False)
+    return {name: frame.points[frame.body == state.body, :3].astype(np.float64)
+            for name, state in sim.object_states().items()}
+
+
+def _best_view_centroids(truth_views):
+    """Each object's true surface centroid from the view that saw most of it."""
+    names = {n for view in truth_views for n in view}
+    best = {}
+    for name in names:
+        points = max((view.get(name, np.empty((0, 3))) for view in truth_views), key=len)
+        if len(points):
+            best[name] = points.mean(axis=0)
+    return best
+
+
+def _moved_objects(before, after, tolerance_m=0.02):
+    """Objects the turns moved (ground truth: the run is judged, not steered, by it)."""
+    return sorted(name for name, state in after.items() if name in before
+                  and np.linalg.norm(np.subtract(state.position, before[name].position)) > tolerance_m)
+
+
+def print_table(s):
+    mean, worst = s["centroid_error_mean_m"], s["centroid_error_max_m"]
+    err = f"{mean * 1000:.1f} / {worst * 1000:.1f}" if mean is not None else "-"
+    print(f"\n{'world':>9} {'items':>5} {'correct':>7} {'wrong':>5} {'missing':>7} {'centroid err mean/max (mm)':>27}"
+          f"  knocked over while turning")
+    print(f"{'challenge':>9} {s['pick_list_items']:>5} {s['correctly_labelled']:>7} {s['wrong_labels']:>5} "
+          f"{s['missing']:>7} {err:>27}  {', '.join(s['knocked_by_turning']) or '-'}")
