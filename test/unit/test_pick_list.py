@@ -2,8 +2,8 @@
 import pytest
 
 from pick_helpers import CONFIG, DROPBOXES, PICK_LIST_2, load_config
-from pr2_perception.manipulation.pick_list import (PickItem, PickListError, parse_dropboxes, parse_pick_list,
-                                                   read_dropboxes, read_pick_list)
+from pr2_perception.manipulation.pick_list import (PickItem, PickListError, absent_items, parse_dropboxes,
+                                                   parse_pick_list, read_dropboxes, read_pick_list)
 from pr2_perception.manipulation.pick_place import ARM_FOR_GROUP
 from pr2_perception.validation import InputError
 
@@ -78,3 +78,10 @@ def test_files_are_read_with_their_name_in_errors(tmp_path):
         read_pick_list(bad)
     with pytest.raises(PickListError, match=rf"cannot read pick list {tmp_path / 'none.yaml'}"):
         read_pick_list(tmp_path / "none.yaml")
+
+
+def test_absent_items_are_the_names_the_world_does_not_hold():
+    items = parse_pick_list([{"name": "soap", "group": "green"}, {"name": "book", "group": "red"},
+                             {"name": "mug", "group": "red"}])
+    assert absent_items(items, ["soap", "book_1", "book"]) == ["mug"]
+    assert absent_items(items, []) == ["soap", "book", "mug"]

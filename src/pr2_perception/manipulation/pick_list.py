@@ -69,6 +69,13 @@ def parse_pick_list(object_list_param, dropboxes=None, where="/object_list") -> 
     return items
 
 
+def absent_items(pick_list: List[PickItem], world_objects) -> List[str]:
+    """Names on the pick list that are none of the world's objects (world_objects: their names and models): in a
+    simulated world this is known before perception runs, so it can be said once, plainly."""
+    present = set(world_objects)
+    return [item.name for item in pick_list if item.name not in present]
+
+
 def read_pick_list(path, dropboxes=None) -> List[PickItem]:
     """A pick-list YAML file (object_list: [{name, group}, ...]); errors name the file and the entry."""
     data = read_yaml(path, PickListError, "pick list")

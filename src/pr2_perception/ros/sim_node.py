@@ -20,6 +20,7 @@ from sensor_msgs.msg import Image, JointState, PointCloud2
 from std_msgs.msg import Float64
 
 from ..atomic import atomic_write_text
+from ..manipulation.pick_list import PickListError, absent_items, parse_pick_list
 from ..perception.cloud import array_to_cloud_msg
 from ..perception.config import ConfigError
 from ..sim.camera_config import CameraConfig
@@ -87,6 +88,20 @@ class SimNode:
         if self.sim.scene is not None and self.sim.scene.fixtures:  # a pick-and-place world, not the training one
             from ..srv import PickPlace
             rospy.Service("pick_place_routine", PickPlace, self._pick_place)
+            self._check_pick_list(spec)
+
+    @staticmethod
+    def _check_pick_list(spec):
+        """Say once which pick-list items this world does not hold (pr2_mover can only report them undetected);
+        a malformed or missing pick list is pr2_mover's to report."""
+        try:
+            pick_list = parse_pick_list(rospy.get_param("/object_list"))
+        except (KeyError, PickListError):
+            return
+        absent = absent_items(pick_list, [pl.name for pl in spec.objects] + [pl.model for pl in spec.objects])
+        if absent:
+            rospy.logwarn("pr2_sim: the pick list (/object_list) names %s, which world %r does not hold: "
+                          "they will not be found", ", ".join(repr(n) for n in absent), spec.path or spec.name)
 
     # --- callbacks: store, never touch pybullet outside the lock ---
 
