@@ -19,6 +19,9 @@ from .camera_config import CameraConfig
 from .synthetic import add_sensor_noise
 
 NOISE_BODY = -1        # ground-truth body of a noise point
+# TinyRenderer's own light with z up (measured: passing it renders the very same image as passing none). It is
+# fixed in the world, from -x, +y and above: a robot turned to +y sees the faces it leaves in the dark.
+DEFAULT_LIGHT_DIRECTION = (-50.0, 30.0, 100.0)
 _SEG_BODY_MASK = (1 << 24) - 1
 
 
@@ -54,12 +57,14 @@ class RgbdCamera:
         eye = np.asarray(position, dtype=np.float64)
         return p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist())
 
-    def render(self, client, position, orientation, rng=None) -> RgbdFrame:
-        """One frame from the given camera pose. rng (numpy Generator) draws the noise when config.noise is on."""
+    def render(self, client, position, orientation, rng=None, light_direction=None) -> RgbdFrame:
+        """One frame from the given camera pose. rng (numpy Generator) draws the noise when config.noise is on;
+        light_direction (x, y, z towards the light) replaces DEFAULT_LIGHT_DIRECTION."""
         c = self.config
         view = self.view_matrix(position, orientation)
         _, _, rgba, zbuf, seg = p.getCameraImage(
             c.width, c.height, viewMatrix=view, projectionMatrix=self.projection,
+            lightDirection=list(light_direction or DEFAULT_LIGHT_DIRECTION),
             renderer=p.ER_TINY_RENDERER, flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
             physicsClientId=client)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4)[:, :, :3]
@@ -94,6 +99,14 @@ class RgbdCamera:
         if c.noise:
             frame = add_noise(frame, c.noise_leaf_m, c.noise_sigma_m, rng or np.random.default_rng())
         return frame
+
+
+def random_light_direction(rng, elevation_deg=(35.0, 75.0)):
+    """A light from any side (azimuth uniform) at a random height: what a robot turned to any heading sees, for
+    training views (the default light is about 60 degrees up)."""
+    azimuth = rng.uniform(0.0, 2.0 * math.pi)
+    elevation = math.radians(rng.uniform(*elevation_deg))
+    return (math.cos(azimuth) * math.cos(elevation), math.sin(azimuth) * math.cos(elevation), math.sin(elevation))
 
 
 def add_noise(frame: RgbdFrame, leaf_m, sigma_m, rng) -> RgbdFrame:

@@ -18,12 +18,15 @@ from ..head_camera import TRAINING_POSITION
 from ..resources import worlds_dir
 from ..validation import Checked, InputError, spec
 from ..yaml_file import read_yaml
-from .camera import RgbdCamera, RgbdFrame
+from .camera import RgbdCamera, RgbdFrame, random_light_direction
 from .camera_config import CameraConfig
 from .models import ModelLibrary, model_pose
 from .robot import Pr2Standin
 
 FLOOR_RGBA = (0.5, 0.5, 0.5, 1.0)
+# Half the training views lit from a random side: the world's light is fixed, so a robot that turns (the challenge
+# world) sees faces lit as no view from the front ever was (measured: the book 2x the colour novelty threshold).
+TRAINING_LIGHT_FRACTION = 0.5
 
 
 class SceneError(InputError):
@@ -132,11 +135,12 @@ class Simulator:
     """One pybullet DIRECT client with gravity, a floor, the robot, and whatever scene is loaded.
 
     models_dirs: user model libraries searched before the built-in one. seed: drives the sensor noise and the
-    training orientations. Use as a context manager, or call close().
+    training orientations. training_light_fraction: the share of training views (spawn_model) lit from a random
+    side instead of the world's light. Use as a context manager, or call close().
     """
 
     def __init__(self, models_dirs=(), camera: Optional[CameraConfig] = None, seed=0, time_step_s=1.0 / 240.0,
-                 floor=True, logger=None, cache_dir=None):
+                 floor=True, logger=None, cache_dir=None, training_light_fraction=TRAINING_LIGHT_FRACTION):
         self.log = logger or logging.getLogger(__name__)
         self.client = p.connect(p.DIRECT)
         try:
@@ -153,6 +157,8 @@ class Simulator:
             self._body_models: Dict[str, Tuple[int, str]] = {}
             self.scene: Optional[SceneSpec] = None
             self.training_body: Optional[int] = None
+            self.training_light_fraction = float(training_light_fraction)
+            self._training_light = None
         except Exception:
             p.disconnect(self.client)
             raise
@@ -255,13 +261,15 @@ class Simulator:
 
     # --- sensing and moving ---
 
-    def capture(self, noise: Optional[bool] = None) -> RgbdFrame:
-        """A frame from the robot's head camera (world frame), with noise per the camera config unless overridden."""
+    def capture(self, noise: Optional[bool] = None, light_direction=None) -> RgbdFrame:
+        """A frame from the robot's head camera (world frame), with noise per the camera config unless overridden,
+        lit by the world's light unless light_direction is given."""
         pose = self.robot.camera_pose()
         camera = self.camera
         if noise is not None and noise != camera.config.noise:
             camera = RgbdCamera(dataclasses.replace(camera.config, noise=noise))
-        return camera.render(self.client, pose.position, pose.orientation, rng=self.rng)
+        return camera.render(self.client, pose.position, pose.orientation, rng=self.rng,
+                             light_direction=light_direction)
 
     def set_world_yaw(self, yaw_rad):
         self.robot.set_world_yaw(yaw_rad)
@@ -282,12 +290,15 @@ class Simulator:
         p.resetBasePositionAndOrientation(body, (np.asarray(pos) + np.asarray(position) - centre).tolist(), orn,
                                           physicsClientId=self.client)
         self.training_body = body
+        # drawn after the orientation, so a seed gives the same orientations whatever the fraction
+        relight = rng.random() < self.training_light_fraction
+        self._training_light = random_light_direction(rng) if relight else None
         return body
 
     def capture_sample(self, noise: Optional[bool] = None) -> RgbdFrame:
         if self.training_body is None:
             raise RuntimeError("capture_sample: spawn_model first")
-        return self.capture(noise)
+        return self.capture(noise, light_direction=self._training_light)
 
     def delete_model(self):
         if self.training_body is not None:
