@@ -17,9 +17,9 @@ def test_challenge_world_from_both_sides(trained_model, tmp_path):
     entries = yaml.safe_load((tmp_path / "output_challenge.yaml").read_text())["object_list"]
     summary = json.loads((tmp_path / "challenge_summary.json").read_text())
     assert summary["wrong_labels"] == 0 and summary["knocked_by_turning"] == []
-    # objects on both sides and both tiers, each side's to its arm (measured with results/model.npz: 7 of 8; the
-    # book stays unknown, see README)
-    assert summary["correctly_labelled"] >= 6, proc.stdout[-3000:]
+    # objects on both sides and both tiers, each side's to its arm (measured: 8 of 8 with make demo's model; 7 of 8
+    # before half the training views were relit, the book unknown: see README)
+    assert summary["correctly_labelled"] >= 7, proc.stdout[-3000:]
     by_name = {e["object_name"]: e for e in entries}
     assert {e["test_scene_num"] for e in entries} == {4}
     lefts = [n for n in ("biscuits", "book", "eraser", "glue") if n in by_name]
