@@ -10,9 +10,6 @@ from ..atomic import atomic_write_text
 from ..evaluation.scenes import annotate, execution_summary, judge_output, true_surface_centroids
 from ..manipulation.pick_list import read_dropboxes, read_pick_list
 from ..manipulation.pick_place import output_filename
-from ..perception.config import PipelineConfig
-from ..perception.model_file import load_model
-from ..perception.pipeline import PerceptionPipeline
 from ..perception.recognition import ObjectRecognizer
 from ..resources import config_path, results_dir
 from ..sim.camera_config import CameraConfig
@@ -40,9 +37,7 @@ def build_parser():
 def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
-        classifier = load_model(args.model)
-        recognizer = ObjectRecognizer(PerceptionPipeline(PipelineConfig.from_yaml(args.config)), classifier,
-                                      args.min_confidence)
+        recognizer = ObjectRecognizer.from_files(args.model, args.config, args.min_confidence)
         dropboxes = read_dropboxes(config_path("dropbox.yaml"))
         pick_lists = {scene: read_pick_list(config_path(f"pick_list_{scene}.yaml"), dropboxes)
                       for scene in args.scenes}
@@ -51,7 +46,7 @@ def main(argv=None):
         return 2
     results = Path(args.results)
     results.mkdir(parents=True, exist_ok=True)
-    summary = {"model": str(args.model), "classes": list(classifier.classes_), "scenes": []}
+    summary = {"model": str(args.model), "classes": list(recognizer.classifier.classes_), "scenes": []}
     camera = CameraConfig()
     for scene in args.scenes:
         pick_list = pick_lists[scene]

@@ -14,9 +14,6 @@ from ..atomic import atomic_write_text
 from ..evaluation.scenes import annotate, judge_output
 from ..manipulation.pick_list import read_dropboxes, read_pick_list
 from ..manipulation.pick_place import Detection, plan_pick_place, write_output_yaml
-from ..perception.config import PipelineConfig
-from ..perception.model_file import load_model
-from ..perception.pipeline import PerceptionPipeline
 from ..perception.recognition import ObjectRecognizer
 from ..perception.views import merge_views, seen_in_world, to_heading_frame
 from ..resources import config_path, results_dir
@@ -64,9 +61,7 @@ def turn_to(sim, yaw_rad, timeout_s=15.0):
 def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
-        classifier = load_model(args.model)
-        recognizer = ObjectRecognizer(PerceptionPipeline(PipelineConfig.from_yaml(args.config)), classifier,
-                                      args.min_confidence)
+        recognizer = ObjectRecognizer.from_files(args.model, args.config, args.min_confidence)
         dropboxes = read_dropboxes(args.dropbox)
         pick_list = read_pick_list(args.pick_list, dropboxes)
     except InputError as exc:

@@ -9,7 +9,9 @@ import numpy as np
 
 from ..labels import UNKNOWN_LABEL
 from .classifier import ObjectClassifier
+from .config import PipelineConfig
 from .features import extract_features
+from .model_file import load_model
 from .pipeline import PerceptionPipeline, PipelineResult
 from .splitting import ClusterSplitter
 
@@ -45,6 +47,13 @@ class ObjectRecognizer:
         self.pipeline = pipeline
         self.classifier = classifier
         self.min_confidence = float(min_confidence)
+
+    @classmethod
+    def from_files(cls, model_path, config_path, min_confidence=0.0, backend=None):
+        """A recognizer from a model file and a pipeline YAML (InputError subclasses when either is bad)."""
+        classifier = load_model(model_path)
+        return cls(PerceptionPipeline(PipelineConfig.from_yaml(config_path), backend=backend), classifier,
+                   min_confidence)
 
     def recognize(self, points) -> Recognition:
         started = time.perf_counter()
