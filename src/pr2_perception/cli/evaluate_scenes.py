@@ -13,7 +13,7 @@ from ..manipulation.pick_place import output_filename
 from ..perception.recognition import ObjectRecognizer
 from ..resources import config_path, results_dir
 from ..sim.camera_config import CameraConfig
-from ..sim.world import Simulator
+from ..sim.world import SceneSpec, Simulator
 from ..validation import InputError
 
 
@@ -23,7 +23,11 @@ def build_parser():
         description="Judge results/output_<n>.yaml against the simulator's ground truth (labels, arms, place poses, "
                     "centroid error), measure perception latency in-process, draw each scene's clusters, and "
                     "write summary.json.")
-    parser.add_argument("--scenes", nargs="+", type=int, default=[1, 2, 3])
+    parser.add_argument("--scenes", nargs="+", type=int, default=None,
+                        help="the course's scenes (test<n> with pick_list_<n>.yaml; default 1 2 3 unless --world)")
+    parser.add_argument("--world", action="append", default=[], metavar="WORLD:PICK_LIST[:DROPBOX]",
+                        help="your own world (a name in config/worlds or a path) with its pick list and dropbox "
+                             "YAML (default config/dropbox.yaml); its test_scene_num names output_<n>.yaml")
     parser.add_argument("--results", default=str(results_dir()), help="folder with output_<n>.yaml; PNGs and "
                         "summary.json go here too (default: %(default)s)")
     parser.add_argument("--model", required=True, help="the trained model (.npz) the ROS run used")
@@ -38,9 +42,8 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         recognizer = ObjectRecognizer.from_files(args.model, args.config, args.min_confidence)
-        dropboxes = read_dropboxes(config_path("dropbox.yaml"))
-        pick_lists = {scene: read_pick_list(config_path(f"pick_list_{scene}.yaml"), dropboxes)
-                      for scene in args.scenes}
+        scenes = args.scenes if args.scenes is not None else ([] if args.world else [1, 2, 3])
+        jobs = [_course_scene(n) for n in scenes] + [_own_world(entry) for entry in args.world]
     except InputError as exc:
         print(f"evaluate_scenes: {exc}", file=sys.stderr)
         return 2
@@ -48,10 +51,9 @@ def main(argv=None):
     results.mkdir(parents=True, exist_ok=True)
     summary = {"model": str(args.model), "classes": list(recognizer.classifier.classes_), "scenes": []}
     camera = CameraConfig()
-    for scene in args.scenes:
-        pick_list = pick_lists[scene]
+    for scene, world, pick_list, dropboxes in jobs:
         with Simulator(models_dirs=args.models_dir, camera=camera, seed=scene) as sim:
-            sim.load_scene(scene)
+            sim.load_scene(world)
             truth = true_surface_centroids(sim, sim.object_names())
             score = judge_output(output_filename(scene, results), scene, pick_list, dropboxes, truth)
             latencies, recognition, frame = [], None, None
@@ -68,6 +70,24 @@ def main(argv=None):
     print_table(summary)
     ok = all(s["correctly_labelled"] == s["pick_list_items"] and s["wrong_labels"] == 0 for s in summary["scenes"])
     return 0 if ok else 1
+
+
+def _course_scene(n):
+    """(scene number, world, pick list, dropboxes) of the course's scene n."""
+    dropboxes = read_dropboxes(config_path("dropbox.yaml"))
+    return n, SceneSpec.load(n), read_pick_list(config_path(f"pick_list_{n}.yaml"), dropboxes), dropboxes
+
+
+def _own_world(entry):
+    """(scene number, world, pick list, dropboxes) of a --world WORLD:PICK_LIST[:DROPBOX] entry."""
+    parts = entry.split(":")
+    if len(parts) not in (2, 3) or not all(parts):
+        raise InputError(f"--world {entry!r}: expected WORLD:PICK_LIST or WORLD:PICK_LIST:DROPBOX")
+    world = SceneSpec.load(parts[0])
+    if world.test_scene_num is None:
+        raise InputError(f"{world.path}: test_scene_num: missing (it names the output_<n>.yaml to judge)")
+    dropboxes = read_dropboxes(parts[2] if len(parts) == 3 else config_path("dropbox.yaml"))
+    return world.test_scene_num, world, read_pick_list(parts[1], dropboxes), dropboxes
 
 
 def print_table(summary):
