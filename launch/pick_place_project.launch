@@ -3,7 +3,10 @@
        matching pick list into /object_list and the dropboxes into /dropbox. Your own scene: world:= (a name in
        config/worlds or a path), pick_list:= and dropbox:= (YAML files), scene:= its test_scene_num (output_<n>). -->
   <arg name="scene" default="1"/>
-  <arg name="world" default="test$(arg scene)"/>
+  <!-- layout:=<seed>: a seeded random layout instead (pr2_perception.sim.layouts); pr2_sim sets its pick list and
+       its test_scene_num (100 + seed) -->
+  <arg name="layout" default=""/>
+  <arg name="world" default="$(eval 'layout_' + str(layout) if str(layout) else 'test' + str(scene))"/>
   <arg name="pick_list" default="$(find pr2_perception)/config/pick_list_$(arg scene).yaml"/>
   <arg name="dropbox" default="$(find pr2_perception)/config/dropbox.yaml"/>
   <!-- sim:=false: no simulator, perception on whatever publishes /pr2/world/points (a camera, a rosbag) -->
@@ -27,9 +30,9 @@
   <!-- evaluation: pr2_sim writes pick outcomes (simulator truth) and an overhead PNG after each pick here -->
   <arg name="report_dir" default=""/>
 
-  <rosparam command="load" file="$(arg pick_list)"/>
+  <rosparam unless="$(eval bool(str(layout)))" command="load" file="$(arg pick_list)"/>
   <rosparam command="load" file="$(arg dropbox)"/>
-  <param name="test_scene_num" value="$(arg scene)"/>
+  <param unless="$(eval bool(str(layout)))" name="test_scene_num" value="$(arg scene)"/>
 
   <node if="$(arg sim)" pkg="pr2_perception" type="pr2_sim" name="pr2_sim" output="screen" required="true">
     <param name="world" value="$(arg world)"/>

@@ -3,7 +3,9 @@
 # pick_place_project.launch), wait for output_<n>.yaml, then score everything against the simulator's truth.
 # Variables: MODEL= (an existing model), MODELS_DIR= (another model library), CAPTURES= (per object, default 50),
 # SCENES= (default "1 2 3"), RESULTS= (default results/), JOBS= (capture processes, default 2),
-# SCENE_TIMEOUT= (seconds per scene, default 420), EXECUTE= (1: pick and place after the YAML, default; 0: YAML only).
+# SCENE_TIMEOUT= (seconds per scene, default 420), EXECUTE= (1: pick and place after the YAML, default; 0: YAML only),
+# LAYOUT= (a seed: that random layout, pr2_perception.sim.layouts, instead of the scenes; its test_scene_num is
+# 100 + seed).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 source tools/env.sh
@@ -15,6 +17,8 @@ JOBS=${JOBS:-2}
 SCENE_TIMEOUT=${SCENE_TIMEOUT:-420}
 EXECUTE=${EXECUTE:-1}   # 1: pr2_mover calls pick_place_routine and the arm really picks and places
 MODELS_DIR=${MODELS_DIR:+$(realpath "$MODELS_DIR")}
+LAYOUT=${LAYOUT:-}
+[ -n "$LAYOUT" ] && SCENES=$((100 + LAYOUT))
 mkdir -p "$RESULTS"
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 models_arg=(); [ -n "$MODELS_DIR" ] && models_arg=(--models-dir "$MODELS_DIR")
@@ -35,26 +39,30 @@ status=0
 for scene in $SCENES; do
   out="$RESULTS/output_$scene.yaml"
   executed="$RESULTS/execution_$scene.yaml"
-  rm -f "$out" "$executed" "$RESULTS/scene_${scene}_after.png"
+  rm -f "$out" "$executed" "$RESULTS/executed_requests_$scene.yaml" "$RESULTS/scene_${scene}_after.png"
   exec_args=()
   [ "$EXECUTE" = 1 ] && exec_args=(execute:=true report_dir:="$RESULTS")
-  echo "[demo] scene $scene: roslaunch pr2_perception pick_place_project.launch scene:=$scene"
+  world_args=(scene:="$scene")
+  [ -n "$LAYOUT" ] && world_args=(layout:="$LAYOUT")
+  echo "[demo] scene $scene: roslaunch pr2_perception pick_place_project.launch ${world_args[*]}"
   log="$RESULTS/scene_$scene.log"
-  roslaunch --no-summary -p "$ROS_PORT" pr2_perception pick_place_project.launch scene:="$scene" \
+  roslaunch --no-summary -p "$ROS_PORT" pr2_perception pick_place_project.launch "${world_args[@]}" \
     model:="$MODEL" output_dir:="$RESULTS" models_dir:="$MODELS_DIR" "${exec_args[@]}" >"$log" 2>&1 &
   launch_pid=$!
   start=$(date +%s)
-  done_yet() {  # the YAML is written and, when executing, every request in it has an outcome
+  done_yet() {  # the YAML is written and, when executing, every item is placed or was tried twice (pr2_mover)
     [ -f "$out" ] || return 1
     [ "$EXECUTE" = 1 ] || return 0
-    python3 - "$out" "$executed" <<'PY'
-import sys, yaml
+    python3 - "$out" "$RESULTS/executed_requests_$scene.yaml" <<'PY'
+import collections, sys, yaml
 try:
-    wanted = len((yaml.safe_load(open(sys.argv[1])) or {}).get("object_list") or [])
-    done = len((yaml.safe_load(open(sys.argv[2])) or {}).get("picks") or [])
+    wanted = {e["object_name"] for e in (yaml.safe_load(open(sys.argv[1])) or {}).get("object_list") or []}
+    sent = (yaml.safe_load(open(sys.argv[2])) or {}).get("requests") or []
 except OSError:
     sys.exit(1)
-sys.exit(0 if done >= wanted else 1)
+tries = collections.Counter(r["object_name"] for r in sent)
+placed = {r["object_name"] for r in sent if r["success"]}
+sys.exit(0 if all(n in placed or tries[n] >= 2 for n in wanted) else 1)
 PY
   }
   while ! done_yet && kill -0 "$launch_pid" 2>/dev/null && [ $(( $(date +%s) - start )) -lt "$SCENE_TIMEOUT" ]; do
@@ -69,6 +77,15 @@ PY
   fi
 done
 
-python3 scripts/evaluate_scenes --model "$MODEL" --results "$RESULTS" --scenes $SCENES "${models_arg[@]}" || status=1
+if [ -n "$LAYOUT" ]; then   # evaluate_scenes knows the course's scenes; a layout's outcome is pr2_sim's report
+  python3 - "$RESULTS/execution_$SCENES.yaml" <<'PY' || status=1
+import sys, yaml
+picks = (yaml.safe_load(open(sys.argv[1])) or {}).get("picks") or []
+for p in picks:
+    print(f"[demo] {p['object_name']:>12} ({p['arm']}): {'placed' if p['success'] else p['message']}")
+PY
+else
+  python3 scripts/evaluate_scenes --model "$MODEL" --results "$RESULTS" --scenes $SCENES "${models_arg[@]}" || status=1
+fi
 echo "[demo] results in $RESULTS: output_<n>.yaml, scene_<n>_clusters.png, confusion matrices, summary.json"
 exit $status

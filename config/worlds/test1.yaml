@@ -3,12 +3,13 @@
 name: test1
 test_scene_num: 1
 fixtures:
+  # as in the course's test1.world: the side tables are the main table's model, turned; each dropbox stands on
+  # one at model yaw 0 (the model's long side runs along x)
   - {name: table, model: table, position: [0.6, 0.0, 0.0]}
-  - {name: side_table_left, model: side_table, position: [0.0, 0.7, 0.0], yaw: 1.57}
-  - {name: side_table_right, model: side_table, position: [0.0, -0.7, 0.0], yaw: 1.57}
-  # dropboxes stand on the side tables: z is an offset above the table's top
-  - {name: dropbox_left, model: dropbox, position: [0.0, 0.71, 0.0], yaw: 1.57, on_top_of: side_table_left}
-  - {name: dropbox_right, model: dropbox, position: [0.0, -0.71, 0.0], yaw: 1.57, on_top_of: side_table_right}
+  - {name: side_table_left, model: table, position: [0.0, 0.7, 0.0], yaw: 1.57}
+  - {name: side_table_right, model: table, position: [0.0, -0.7, 0.0], yaw: 1.57}
+  - {name: dropbox_left, model: dropbox, position: [0.0, 0.71, 0.605]}
+  - {name: dropbox_right, model: dropbox, position: [0.0, -0.71, 0.605]}
 objects:
   - {name: biscuits, model: biscuits, position: [0.54, -0.24, 0.61], yaw: -0.8}
   - {name: soap, model: soap, position: [0.56, 0.0, 0.61], yaw: -1.35}

@@ -22,7 +22,7 @@ class CatkinWiring(unittest.TestCase):
         self.assertEqual(back.objects[0].cloud.width, 1)
         req = PickPlaceRequest()
         self.assertEqual(req.__slots__, ["test_scene_num", "object_name", "arm_name", "pick_pose", "place_pose"])
-        self.assertEqual(PickPlaceResponse.__slots__, ["success"])
+        self.assertEqual(PickPlaceResponse.__slots__, ["success", "message"])
         self.assertIs(PickPlace._request_class, PickPlaceRequest)
 
     def test_cloud_from_node_goes_through_pipeline(self):

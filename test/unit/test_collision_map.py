@@ -3,7 +3,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from pr2_perception.manipulation.collision_map import CollisionMap, thin
+from pr2_perception.manipulation.collision_map import LOOK_AROUND_YAWS, CollisionMap, dense, thin
 
 
 def blob(centre, n=500, seed=0):
@@ -49,3 +49,30 @@ def test_surroundings_drop_floor_and_far_points_and_are_thinned():
 
 def test_thin_empty():
     assert thin(np.zeros((0, 4)), 0.02).shape == (0, 4)
+
+
+def test_dense_drops_the_scattered_noise():
+    rng = np.random.default_rng(3)
+    surface = np.column_stack([rng.uniform(0, 0.2, 4000), rng.uniform(0, 0.2, 4000), np.full(4000, 0.61)])
+    noise = np.column_stack([rng.uniform(-1, 1, 200), rng.uniform(-1, 1, 200), rng.uniform(0.6, 1.5, 200)])
+    kept = dense(np.vstack([surface, noise]), 0.02, 6)
+    assert len(kept) >= 0.95 * len(surface) and (kept[:, 2] > 0.62).sum() <= 2
+
+
+def test_surroundings_over_the_table_count_only_from_the_latest_recognition():
+    """A look-around cloud shows objects on the table too; once picked, they must not stay in the map."""
+    cmap = CollisionMap()
+    rec = recognition()
+    x, y = np.meshgrid(np.linspace(0.33, 0.87, 60), np.linspace(-0.45, 0.45, 90))
+    rec.pipeline.table = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 0.61), np.zeros(x.size)])
+    cmap.set_scene(rec)
+    old_object = blob((0.7, -0.1, 0.7), n=2000)             # on the table when the robot looked around
+    side_table = blob((0.0, 0.7, 0.61), n=2000)
+    cmap.add_surroundings(np.vstack([old_object, side_table]))
+    pts = cmap.without("soap")
+    near = lambda c: (np.linalg.norm(pts[:, :3] - np.array(c), axis=1) < 0.05).sum()  # noqa: E731
+    assert near((0.7, -0.1, 0.7)) == 0 and near((0.0, 0.7, 0.61)) > 0
+
+
+def test_look_around_yaws_face_both_side_tables():
+    assert len(LOOK_AROUND_YAWS) == 2 and LOOK_AROUND_YAWS[0] > 0 > LOOK_AROUND_YAWS[1]

@@ -1,10 +1,12 @@
-"""Tests for the ROS-free pick_place_routine (sim/manipulation.py, sim/grasp.py, sim/motion.py): grasp geometry
-from clusters, the success and knocked-over checks, and real picks in the pybullet world (IK-driven arm with
-position motors, friction grasp with the stepped fingers).
+"""Tests for the ROS-free pick_place_routine (sim/pick_place_executor.py, manipulation/grasp.py, sim/motion.py):
+grasp geometry from clusters, the success and knocked-over checks, bad requests, and real picks in the pybullet
+world (IK-driven arm with position motors, friction grasp with the stepped fingers, planned in the collision map).
 
 The real-pick tests take their pick positions from ground-truth visible-surface centroids (the mean of the object's
-clean camera points: what a perfect cluster would give), to test manipulation apart from perception; the executor
-itself only sees that position and its own camera frame."""
+clean camera points: what a perfect cluster would give), to test manipulation apart from perception; the collision
+map is what the pipeline makes of camera frames (the table, the clusters but the target, the side tables seen
+turned). The executor itself only sees the request, that map and its own camera frame."""
+import dataclasses
 import math
 from types import SimpleNamespace
 
@@ -13,14 +15,19 @@ import pytest
 
 p = pytest.importorskip("pybullet")
 
+from pr2_perception.evaluation.outcomes import in_dropbox, knocked_objects  # noqa: E402
 from pr2_perception.evaluation.scenes import true_surface_centroids  # noqa: E402
 from pr2_perception.manipulation import grasp as G  # noqa: E402
-from pr2_perception.sim.pick_place_executor import (  # noqa: E402
-    PickPlaceExecutor, PickPlaceOutcome, drop_slots, in_dropbox, knocked_objects, run_scene,
-)
+from pr2_perception.manipulation.collision_map import LOOK_AROUND_YAWS, CollisionMap  # noqa: E402
+from pr2_perception.manipulation.placement import drop_slots  # noqa: E402
+from pr2_perception.perception.pipeline import PerceptionPipeline  # noqa: E402
 from pr2_perception.sim.models import reset_model_pose  # noqa: E402
+from pr2_perception.sim.motion import ArmMover, run_steps  # noqa: E402
+from pr2_perception.sim.pick_place_executor import (  # noqa: E402
+    PickPlaceExecutor, PickPlaceOutcome, PlanCall, drive, run_scene,
+)
 from pr2_perception.sim.robot import REST  # noqa: E402
-from pr2_perception.sim.world import Simulator  # noqa: E402
+from pr2_perception.sim.world import Placement, SceneSpec, Simulator  # noqa: E402
 
 LEFT_BOX = (0.0, 0.71, 0.605)
 RIGHT_BOX = (0.0, -0.71, 0.605)
@@ -144,19 +151,21 @@ def test_closing_yaw_orientation_turns_the_finger_axis():
 
 # --- success, knocked, slots -------------------------------------------------------------------------------------
 def test_in_dropbox_checks():
-    box_lo, box_hi = (-0.3, 0.56, 0.4), (0.3, 0.86, 0.6)
-    assert in_dropbox((-0.05, 0.65, 0.41), (0.05, 0.75, 0.52), box_lo, box_hi)
-    assert in_dropbox((-0.05, 0.65, 0.41), (0.05, 0.75, 0.64), box_lo, box_hi)        # sticks out, but inside
-    assert not in_dropbox((-0.05, 0.65, 0.61), (0.05, 0.75, 0.7), box_lo, box_hi)    # resting on top
-    assert not in_dropbox((0.25, 0.65, 0.41), (0.4, 0.75, 0.52), box_lo, box_hi)     # hanging over a wall
-    assert not in_dropbox((-0.05, -0.75, 0.41), (0.05, -0.65, 0.52), box_lo, box_hi)  # the other box
+    box_lo, box_hi = (-0.3, 0.56, 0.605), (0.3, 0.86, 0.805)
+    assert in_dropbox((-0.05, 0.65, 0.615), (0.05, 0.75, 0.72), box_lo, box_hi)
+    assert in_dropbox((-0.05, 0.65, 0.615), (0.05, 0.75, 0.85), box_lo, box_hi)        # sticks out, but inside
+    assert in_dropbox((-0.05, 0.74, 0.611), (0.05, 0.872, 0.75), box_lo, box_hi)       # leaning on the far wall
+    assert not in_dropbox((-0.05, 0.65, 0.806), (0.05, 0.75, 0.9), box_lo, box_hi)    # resting on the rim
+    assert not in_dropbox((0.25, 0.65, 0.615), (0.4, 0.75, 0.72), box_lo, box_hi)      # hanging over a wall
+    assert not in_dropbox((-0.05, 0.83, 0.62), (0.05, 0.93, 0.75), box_lo, box_hi)    # half out over a wall
+    assert not in_dropbox((-0.05, -0.75, 0.615), (0.05, -0.65, 0.72), box_lo, box_hi)  # the other box
 
 
 def test_success_check_in_the_simulator():
     """soap2 dropped into the left box counts for the left box only; soap on the table counts for none."""
     with Simulator() as sim:
         states = sim.load_scene(1)
-        reset_model_pose(sim.client, states["soap2"].body, (0.05, 0.7, 0.45))
+        reset_model_pose(sim.client, states["soap2"].body, (0.05, 0.7, 0.66))
         sim.settle()
         s = sim.object_states()
         left, right, soap2, soap = s["dropbox_left"], s["dropbox_right"], s["soap2"], s["soap"]
@@ -165,8 +174,11 @@ def test_success_check_in_the_simulator():
         assert not in_dropbox(soap.aabb_min, soap.aabb_max, left.aabb_min, left.aabb_max)
         assert not in_dropbox(soap.aabb_min, soap.aabb_max, right.aabb_min, right.aabb_max)
         executor = PickPlaceExecutor(sim)
-        assert executor.dropbox_at(LEFT_BOX)[0] == "dropbox_left"
-        assert executor.dropbox_at(RIGHT_BOX)[0] == "dropbox_right"
+        try:
+            assert executor.dropbox_at(LEFT_BOX)[0] == "dropbox_left"
+            assert executor.dropbox_at(RIGHT_BOX)[0] == "dropbox_right"
+        finally:
+            executor.close()
 
 
 def _state(position, lo, hi):
@@ -201,55 +213,119 @@ def test_drop_slots_pack_from_the_ends_and_avoid_tall_items():
 
 
 # --- real picks ------------------------------------------------------------------------------------------------------
+def perceived_map(sim, target):
+    """The collision map pr2_mover would publish: the side tables and dropboxes seen turned, the table and every
+    cluster the pipeline finds in a fresh frame but the one at the target's true centroid (removed, as the
+    target is)."""
+    cmap = CollisionMap()
+    mover = ArmMover(sim)
+    for yaw in LOOK_AROUND_YAWS:
+        run_steps(mover.turn(yaw, max_velocity=0.5, max_s=6.0))
+        cmap.add_surroundings(sim.capture().points)
+    run_steps(mover.turn(0.0, max_velocity=0.5, max_s=6.0))
+    result = PerceptionPipeline().run(sim.capture().points)
+    others = [c for c in result.clusters
+              if target is None or np.linalg.norm(c[:, :3].mean(axis=0) - target) > 0.05]
+    return np.vstack([cmap.surroundings[:, :3], result.table[:, :3]] + [c[:, :3] for c in others])
+
+
 @pytest.fixture(scope="module")
 def scene1():
     sim = Simulator(seed=0)
     sim.load_scene(1)
     truth = true_surface_centroids(sim, sim.object_names())
-    yield sim, truth
+    executor = PickPlaceExecutor(sim)
+    yield sim, truth, executor
+    executor.close()
     sim.close()
 
 
 def _arm_home(sim, arm):
     np.testing.assert_allclose(sim.robot.arm_joint_values(arm), REST[arm], atol=0.03)
     assert abs(sim.robot.world_yaw()) < 0.01
+    assert sim.robot.torso_height() < 0.005
 
 
-def test_bad_requests_fail_without_moving(scene1):
-    sim, _ = scene1
-    executor = PickPlaceExecutor(sim)
+BAD_REQUESTS = {
+    "unknown arm": (dict(arm="middle"), "arm must be one of"),
+    "empty name": (dict(name=""), "object_name must name"),
+    "NaN pick": (dict(pick=(0.5, float("nan"), 0.7)), "not three finite numbers"),
+    "missing place": (dict(place=(0.0, 0.71)), "not three finite numbers"),
+    "no pose at all": (dict(pick=None), "is not three"),
+    "no map": (dict(cmap=None), "collision map is empty"),
+    "empty map": (dict(cmap=np.zeros((0, 3))), "collision map is empty"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_REQUESTS))
+def test_bad_requests_fail_without_moving(scene1, case):
+    sim, truth, executor = scene1
+    change, why = BAD_REQUESTS[case]
+    request = dict(name="soap2", arm="left", pick=tuple(truth["soap2"]), place=LEFT_BOX, cmap=np.ones((10, 3)))
+    request.update(change)
     before = sim.sim_time_s
-    out = executor.execute("soap2", "middle", (0.5, 0.0, 0.7), LEFT_BOX)
-    assert isinstance(out, PickPlaceOutcome) and not out.success and "arm" in out.message
-    assert sim.sim_time_s == before
-
-
-def test_unreachable_pick_fails_cleanly(scene1):
-    """Far corner of the table on the other arm's side: no IK solution with the gripper down."""
-    sim, _ = scene1
-    out = PickPlaceExecutor(sim).execute("ghost", "left", (0.86, -0.44, 0.66), LEFT_BOX)
-    assert not out.success and "out of reach" in out.message
-    assert out.placed_body is None and not out.grasped and out.knocked == []
+    out = executor.execute(request["name"], request["arm"], request["pick"], request["place"], request["cmap"])
+    assert isinstance(out, PickPlaceOutcome) and not out.success and why in out.message
+    assert out.failure == "bad request" and sim.sim_time_s == before
     _arm_home(sim, "left")
 
 
-def test_nothing_at_the_pick_position_fails_cleanly(scene1):
-    """A reachable, empty spot: the arm goes down, the fingers close on nothing, it comes back home."""
-    sim, _ = scene1
-    start = sim.sim_time_s
-    out = PickPlaceExecutor(sim).execute("ghost", "left", (0.66, 0.32, 0.66), LEFT_BOX)
-    assert not out.success and "nothing grasped" in out.message
+@pytest.fixture(scope="module")
+def scene1_map(scene1):
+    sim, truth, _ = scene1
+    return perceived_map(sim, truth["soap2"])
+
+
+def test_a_dropbox_out_of_reach_fails_before_moving(scene1, scene1_map):
+    """No box where the place pose is (nothing in the map there), or the other arm's box: failure, nothing moved."""
+    sim, truth, executor = scene1
+    for place, why in (((10.0, 10.0, 0.605), "no dropbox seen at the place position"),
+                       (RIGHT_BOX, "the dropbox at (0.000, -0.710) is out of reach of the left arm")):
+        before = sim.sim_time_s
+        out = executor.execute("soap2", "left", tuple(truth["soap2"]), place, scene1_map)
+        assert not out.success and why in out.message, out.message
+        assert not out.grasped and out.knocked == [] and sim.sim_time_s - before < 2.5   # the final settle only
+        _arm_home(sim, "left")
+
+
+def test_nothing_at_the_pick_position_fails_before_moving(scene1, scene1_map):
+    """A request for an object that is not there (an empty spot on the table): the camera shows nothing there."""
+    sim, _, executor = scene1
+    out = executor.execute("ghost", "left", (0.66, 0.32, 0.66), LEFT_BOX, scene1_map)
+    assert not out.success and "nothing seen at the pick position" in out.message and out.failure == "not perceived"
     assert not out.grasped and out.placed_body is None and out.knocked == []
-    assert out.phases.get("close", 0) > 0                   # it did try
-    assert out.sim_time_s == pytest.approx(sim.sim_time_s - start)
     _arm_home(sim, "left")
-    assert sim.robot.gripper_opening("left") < 0.01
 
 
-def test_pick_soap2_into_the_left_box_from_true_surface_centroid(scene1):
+def test_planning_is_bounded_by_the_budget(scene1, scene1_map):
+    sim, truth, executor = scene1
+    executor.planning_budget_s = 1e-4
+    try:
+        out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX, scene1_map)
+    finally:
+        executor.planning_budget_s = 6.0
+    assert not out.success and out.failure == "planning time" and "budget" in out.message
+    assert out.planning_wall_s < 0.5 and not out.grasped
+    _arm_home(sim, "left")
+
+
+def test_planning_comes_before_any_motion_and_off_the_simulator(scene1, scene1_map):
+    """steps() hands its planning out (PlanCall) before the world has stepped at all."""
+    sim, truth, executor = scene1
+    steps = executor.steps("soap2", "left", tuple(truth["soap2"]), (10.0, 10.0, 0.605), scene1_map)
+    before = sim.sim_time_s
+    first = next(steps)
+    assert isinstance(first, PlanCall) and sim.sim_time_s == before
+    result = first()
+    steps.send(result)                     # the failure (no box there): only the settle steps follow
+    out = drive(steps)
+    assert out is None or not out.success
+
+
+def test_pick_soap2_into_the_left_box_from_true_surface_centroid(scene1, scene1_map):
     """One real pick: soap2 (scene 1, red -> left arm, left box), arm driven by its motors, joints within their
-    limits and speeds (no teleport), nothing else disturbed, under 20 s simulated."""
-    sim, truth = scene1
+    limits and speeds (no teleport), nothing else disturbed, under 25 s simulated."""
+    sim, truth, executor = scene1
     robot = sim.robot
     names = robot.arm_joint_names("left")
     limits = [(robot.joints[n].lower, robot.joints[n].upper) for n in names]
@@ -263,14 +339,15 @@ def test_pick_soap2_into_the_left_box_from_true_surface_centroid(scene1):
 
     sim.step = traced_step
     try:
-        outcomes = run_scene(sim, [("soap2", "left", tuple(truth["soap2"]), LEFT_BOX)])
+        outcomes = run_scene(sim, [("soap2", "left", tuple(truth["soap2"]), LEFT_BOX)], scene1_map,
+                             executor=executor)
     finally:
         del sim.step
     out = outcomes[0]
     assert out.success, out.message
     assert out.picked_name == "soap2" and out.grasped and not out.dropped
     assert out.knocked == []
-    assert out.sim_time_s < 20.0
+    assert out.sim_time_s < 25.0
     states = sim.object_states()
     assert in_dropbox(states["soap2"].aabb_min, states["soap2"].aabb_max, states["dropbox_left"].aabb_min,
                       states["dropbox_left"].aabb_max)
@@ -280,3 +357,34 @@ def test_pick_soap2_into_the_left_box_from_true_surface_centroid(scene1):
         assert np.all(q[:, k] >= lo - 0.02) and np.all(q[:, k] <= hi + 0.02), names[k]
     dq = np.abs(np.diff(q, axis=0)) / np.array([t[0] for t in trace[1:]])[:, None]
     assert np.all(dq <= vmax * 1.2), "an arm joint moved faster than its limit (teleported?)"
+
+
+def test_the_wrong_object_is_a_failure(scene1):
+    """Asked for 'book' at soap's pose: whatever the arm does, the answer is failure, naming both."""
+    sim, truth, executor = scene1
+    cmap = perceived_map(sim, truth["soap"])
+    out = executor.execute("book", "right", tuple(truth["soap"]), RIGHT_BOX, cmap)
+    assert not out.success
+    if out.grasped:
+        assert out.picked_name == "soap" and out.failure == "wrong object" and "book" in out.message
+    _arm_home(sim, "right")
+
+
+def test_a_pick_beyond_the_arm_turns_the_base():
+    """soap2 at the far right corner of the table with the left arm into the left box: out of the arm's reach from
+    where the robot stands (no IK solution with the gripper down), picked with the base turned right."""
+    spec = SceneSpec.load(1)
+    spec = dataclasses.replace(spec, objects=(Placement(name="soap2", model="soap2", position=(0.75, -0.35, 0.61),
+                                                        yaw=0.4),))
+    with Simulator(seed=1) as sim:
+        sim.load_scene(spec)
+        truth = true_surface_centroids(sim, sim.object_names())
+        executor = PickPlaceExecutor(sim)
+        try:
+            out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX,
+                                   perceived_map(sim, truth["soap2"]))
+        finally:
+            executor.close()
+        assert out.success, out.message
+        assert out.base_yaw < 0 and out.knocked == []
+        _arm_home(sim, "left")

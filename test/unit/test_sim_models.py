@@ -192,19 +192,21 @@ def test_builtin_object_spawns_at_reference_size(builtin, client, name):
     assert builtin.info(name).texture and os.path.isfile(builtin.info(name).texture)
 
 
-def test_builtin_furniture(builtin, client):
+def test_builtin_furniture_in_the_courses_model_frames(builtin, client):
+    """`table` is the course's short_table (top 0.54 x 0.914 at 0.61, origin on the floor); `dropbox` the course's
+    open box as its SDF makes it: at model yaw 0 its long side runs along x (0.60 x 0.30 x 0.20, origin at the
+    bottom centre), so the worlds place both libraries' boxes the same way."""
     table = builtin.spawn(client, "table", (0.6, 0, 0))
     size, lo, hi = aabb_size(client, table)
-    assert np.allclose(size, (0.54, 0.91, 0.61), atol=1e-3) and abs(hi[2] - 0.61) < 1e-4 and abs(lo[2]) < 1e-4
+    assert np.allclose(size, (0.54, 0.914, 0.61), atol=1e-3) and abs(hi[2] - 0.61) < 1e-4 and abs(lo[2]) < 1e-4
     assert p.getDynamicsInfo(table, -1, physicsClientId=client)[0] == 0.0, "tables are static by default"
-    side = builtin.spawn(client, "side_table", (0, 0.7, 0), p.getQuaternionFromEuler((0, 0, 1.57)))
-    assert abs(aabb_size(client, side)[2][2] - procedural.SIDE_TABLE_TOP_Z) < 1e-4
-    box = builtin.spawn(client, "dropbox", (0, 0.71, procedural.SIDE_TABLE_TOP_Z),
-                        p.getQuaternionFromEuler((0, 0, 1.57)))
+    box = builtin.spawn(client, "dropbox", (0, 0.71, 0.605))
     size, lo, hi = aabb_size(client, box)
-    assert np.allclose(sorted(size[:2]), (0.30, 0.60), atol=2e-3) and abs(hi[2] - 0.60) < 1e-3
+    np.testing.assert_allclose(size, (0.60, 0.30, 0.20), atol=2e-3)
+    np.testing.assert_allclose(lo, (-0.30, 0.56, 0.605), atol=2e-3)
     walls = builtin.info("dropbox").collisions
     assert len(walls) == 5 and all(c.kind == "box" for c in walls)
+    assert "side_table" not in builtin.names(), "the side tables are the main table's model, as in the course"
 
 
 def test_dropbox_is_hollow_and_objects_rest_on_the_table(builtin, client):
@@ -395,7 +397,7 @@ def test_user_library_overrides_builtin_and_keeps_furniture(tmp_path, cache, cli
     write_obj_model(str(lib / "mything"), stem="mything", texture="write")
     models = ModelLibrary([str(lib)], cache_dir=cache)
     assert models.info("soap").folder == str(lib / "soap")
-    assert {"soap", "mything", "table", "dropbox", "side_table", "glue"} <= set(models.names())
+    assert {"soap", "mything", "table", "dropbox", "glue"} <= set(models.names())
     for name in ("mything", "table", "dropbox"):
         assert models.spawn(client, name) >= 0
     only_mine = ModelLibrary([str(tmp_path / "nothing-here")], cache_dir=cache)

@@ -67,7 +67,10 @@ def test_urdf_loads_with_world_root_and_joint_types(robot, client):
         assert name in robot.links
 
     movable = [j for j in robot.joints.values() if j.type != "fixed"]
-    assert len(movable) == 1 + 2 * (7 + 2)                                # world + 2 x (arm + fingers)
+    assert len(movable) == 1 + 1 + 2 * (7 + 2)                            # world + torso + 2 x (arm + fingers)
+    torso = robot.joints["torso_lift_joint"]
+    assert torso.type == "prismatic" and torso.lower == 0.0 and 0.1 <= torso.upper <= 0.31     # PR2: 0.31 m
+    assert robot.torso_height() == pytest.approx(0.0)
     for side in SIDES:
         names = robot.arm_joint_names(side)
         assert names == [f"{side}_{j}_joint" for j in ARM_JOINTS]
@@ -367,3 +370,41 @@ def test_no_self_collision_by_default(robot, client):
     robot.set_arm_joints("left", [0.0, 1.39, 0.0, 0.0, 0.0, 0.0, 0.0])
     p.stepSimulation(physicsClientId=client)
     assert _self_contacts(robot, client) == set()
+
+
+# --- the torso lift, and the rest pose among the course's fixtures ---------------------------------------------------
+def test_torso_lifts_holds_and_comes_back(robot, client):
+    p.setGravity(0, 0, -9.81, physicsClientId=client)
+    camera = np.asarray(robot.camera_pose().position)
+    robot.command_torso(0.15)
+    for _ in range(240):
+        p.stepSimulation(physicsClientId=client)
+    assert 0.02 < robot.torso_height() < 0.15                       # rising at its velocity limit, not a jump
+    for _ in range(240 * 4):
+        p.stepSimulation(physicsClientId=client)
+    assert robot.torso_height() == pytest.approx(0.15, abs=0.003)
+    np.testing.assert_allclose(np.asarray(robot.camera_pose().position) - camera, (0, 0, 0.15), atol=0.004)
+    for side in SIDES:
+        np.testing.assert_allclose(robot.arm_joint_values(side), REST[side], atol=0.05)
+    robot.set_torso(0.0)
+    np.testing.assert_allclose(robot.camera_pose().position, CAMERA_XYZ, atol=1e-3)
+
+
+def test_rest_pose_clear_of_the_course_fixtures_turning_and_lifting():
+    """Tucked, both arms stay clear of the course's tables turning in place as far as the look-around goes
+    (+-1.0 rad) and with the torso lifted as far as a carry does (0.2 m)."""
+    from pr2_perception.sim.world import Simulator
+    with Simulator(floor=False) as sim:
+        states = sim.load_scene(1)
+        fixtures = [s.body for n, s in states.items() if n not in sim.object_names()]
+        r = sim.robot
+
+        def clearance():
+            return min(c[8] for b in fixtures for c in p.getClosestPoints(r.body, b, 0.3, physicsClientId=sim.client))
+        for yaw in np.linspace(-1.0, 1.0, 11):
+            r.set_world_yaw(yaw)
+            assert clearance() > 0.05, f"yaw {yaw:.2f}"
+        r.set_world_yaw(0.0)
+        for height in (0.1, 0.2):
+            r.set_torso(height)
+            assert clearance() > 0.02, f"torso {height}"

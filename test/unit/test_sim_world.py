@@ -149,3 +149,21 @@ def test_bad_worlds_are_clear_errors(tmp_path):
     bad.write_text("name: [unclosed\n")
     with pytest.raises(SceneError, match="not valid YAML"):
         SceneSpec.load(str(bad))
+
+
+def test_fixtures_as_the_courses_worlds_have_them(scene):
+    """The side tables are the main table's model (top at 0.61), each dropbox stands on one at model yaw 0, as in
+    the course's test<n>.world: the boxes' long sides run along x, their rims at 0.805."""
+    num, _, states, _ = scene
+    spec = SceneSpec.load(num)
+    fixtures = {f.name: f for f in spec.fixtures}
+    assert {fixtures[n].model for n in ("table", "side_table_left", "side_table_right")} == {"table"}
+    for side, y in (("left", 0.71), ("right", -0.71)):
+        box = fixtures[f"dropbox_{side}"]
+        assert box.model == "dropbox" and box.yaw == 0.0 and box.position == (0.0, y, 0.605) and not box.on_top_of
+        lo, hi = states[f"dropbox_{side}"].aabb_min, states[f"dropbox_{side}"].aabb_max
+        np.testing.assert_allclose((lo[0], hi[0], hi[2]), (-0.30, 0.30, 0.805), atol=2e-3)
+        assert abs(hi[1] - lo[1] - 0.30) < 2e-3 and abs((hi[1] + lo[1]) / 2 - y) < 2e-3
+        side_table = states[f"side_table_{side}"]
+        assert side_table.aabb_max[2] == pytest.approx(TABLE_TOP_Z, abs=1e-3)
+        assert side_table.aabb_max[2] - 0.01 < lo[2] < side_table.aabb_max[2]     # standing on it

@@ -5,12 +5,16 @@ import numpy as np
 KNOCK_DISTANCE_M = 0.02
 
 
-def in_dropbox(obj_min, obj_max, box_min, box_max, tolerance_m=0.01):
-    """The object's AABB footprint lies within the dropbox's (x-y, with tolerance) and its bottom is below the rim."""
+def in_dropbox(obj_min, obj_max, box_min, box_max, tolerance_m=0.02):
+    """The object is in the dropbox: the centre of its AABB over the box, its AABB footprint within the box's (x-y,
+    with tolerance: a bottle leaning on a wall pokes its bounding box, with pybullet's collision margin, a little
+    beyond the wall) and its bottom below the rim. One resting on the rim, or hanging over a wall, is not."""
     obj_min, obj_max = np.asarray(obj_min), np.asarray(obj_max)
     box_min, box_max = np.asarray(box_min), np.asarray(box_max)
-    return bool(np.all(obj_min[:2] >= box_min[:2] - tolerance_m) and np.all(obj_max[:2] <= box_max[:2] + tolerance_m)
-                and obj_min[2] < box_max[2])
+    centre = (obj_min[:2] + obj_max[:2]) / 2
+    return bool(np.all(centre > box_min[:2]) and np.all(centre < box_max[:2])
+                and np.all(obj_min[:2] >= box_min[:2] - tolerance_m)
+                and np.all(obj_max[:2] <= box_max[:2] + tolerance_m) and obj_min[2] < box_max[2])
 
 
 def knocked_objects(before, after, names, table, exclude=()):

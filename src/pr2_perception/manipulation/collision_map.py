@@ -1,10 +1,17 @@
-"""The collision map for the motion planner (/pr2/3d_map/points): the table, the side tables the robot turned to
-see, and every recognised object except the one about to be picked (the planner must be allowed to touch it)."""
+"""The collision map for the motion planner (/pr2/3d_map/points): the table, the side tables and dropboxes the robot
+turned to see, and every recognised object except the one about to be picked (the planner must be allowed to touch
+it). Everything in it comes from the head camera; the planner knows nothing else about the workcell."""
 from typing import List, Tuple
 
 import numpy as np
 
 _EMPTY = np.empty((0, 4), dtype=np.float32)
+
+# Where the robot looks for the side tables and dropboxes, turning in place (world yaw, rad): left, then right. Not
+# the full +-pi/2: with the arms tucked, turning much further than ~1.2 rad sweeps the far arm's elbow into the main
+# table's front edge (measured: 7.5 cm clear at 0.95, 2 cm at 1.2); at 0.95 the side table and its whole dropbox
+# are in view.
+LOOK_AROUND_YAWS = (0.95, -0.95)
 
 
 def thin(points, leaf_size_m):
@@ -17,11 +24,24 @@ def thin(points, leaf_size_m):
     return points[np.sort(first)]
 
 
+def dense(points, leaf_size_m, min_points):
+    """The points in voxels holding at least min_points of them: a surface seen by the camera fills its voxels
+    with dozens of points, the sensor's scattered noise points (the original noise model: one per voxel of the
+    clean cloud, spread by ~2.5 cm) rarely more than one."""
+    points = np.asarray(points)
+    if len(points) == 0 or min_points <= 1:
+        return points
+    cells = np.floor(points[:, :3] / leaf_size_m).astype(np.int64)
+    _, inverse, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+    return points[counts[inverse.ravel()] >= min_points]
+
+
 class CollisionMap:
-    def __init__(self, leaf_size_m=0.02, min_z_m=0.05, max_range_m=3.0):
+    def __init__(self, leaf_size_m=0.02, min_z_m=0.05, max_range_m=3.0, min_points_per_voxel=6):
         self.leaf_size_m = leaf_size_m
         self.min_z_m = min_z_m            # the floor is no obstacle for an arm above a table
         self.max_range_m = max_range_m    # what is far from the robot cannot be hit
+        self.min_points_per_voxel = min_points_per_voxel   # of a raw camera cloud (dense())
         self.table = _EMPTY
         self.objects: List[Tuple[str, float, np.ndarray]] = []   # (label, confidence, points)
         self.surroundings = _EMPTY
@@ -34,14 +54,33 @@ class CollisionMap:
         self.objects = [(o.label, o.confidence, thin(o.full_cluster, self.leaf_size_m)) for o in recognition.objects]
 
     def add_surroundings(self, points):
-        """A cloud taken while turned (side tables, dropboxes): floor and far points dropped, thinned, kept."""
+        """A raw cloud taken while turned (side tables, dropboxes): floor, far and sparse (noise) points dropped,
+        thinned, kept."""
         points = np.asarray(points, dtype=np.float32)
+        points = points[np.all(np.isfinite(points[:, :3]), axis=1)] if len(points) else _EMPTY
         keep = (points[:, 2] > self.min_z_m) & (np.linalg.norm(points[:, :2], axis=1) < self.max_range_m)
-        self.surroundings = thin(np.vstack([self.surroundings, points[keep]]), self.leaf_size_m)
+        kept = dense(points[keep], self.leaf_size_m, self.min_points_per_voxel)
+        self.surroundings = thin(np.vstack([self.surroundings, kept]), self.leaf_size_m)
 
     def without(self, target_label) -> np.ndarray:
-        """Everything, minus the most confident object labelled target_label (the one the pick goes for)."""
+        """Everything, minus the most confident object labelled target_label (the one the pick goes for). Over
+        the table only the latest recognition counts: what the clouds taken turned showed there (objects since
+        picked, moved) is left out."""
         target = max((i for i, o in enumerate(self.objects) if o[0] == target_label),
                      key=lambda i: self.objects[i][1], default=None)
-        parts = [self.table, self.surroundings] + [pts for i, (_, _, pts) in enumerate(self.objects) if i != target]
+        parts = [self.table, self._surroundings_off_table()]
+        parts += [pts for i, (_, _, pts) in enumerate(self.objects) if i != target]
         return np.vstack(parts) if parts else _EMPTY
+
+    def _surroundings_off_table(self):
+        if not len(self.table) or not len(self.surroundings):
+            return self.surroundings
+        leaf = self.leaf_size_m
+        cells = np.floor(self.table[:, :2] / leaf).astype(np.int64)
+        near = {(int(i) + di, int(j) + dj) for i, j in np.unique(cells, axis=0) for di in (-1, 0, 1)
+                for dj in (-1, 0, 1)}
+        top = float(np.median(self.table[:, 2]))
+        sur = self.surroundings
+        over = np.fromiter(((int(i), int(j)) in near for i, j in np.floor(sur[:, :2] / leaf).astype(np.int64)),
+                           dtype=bool, count=len(sur))
+        return sur[~(over & (sur[:, 2] > top + leaf / 2))]

@@ -169,12 +169,52 @@ def held_object_hits(tool_positions, hang_m, radius_m, obstacles, clearance_m=0.
     return int(hit.sum())
 
 
+class HeightMap:
+    """The highest point of a cloud per x-y cell: what an object carried over a place must clear."""
+
+    def __init__(self, points, cell_m=0.02):
+        pts = np.asarray(points, dtype=np.float64)
+        self.cell_m = float(cell_m)
+        if pts.ndim != 2 or pts.shape[1] < 3 or not len(pts):
+            self.origin, self.top = np.zeros(2), np.full((1, 1), -np.inf)
+            return
+        pts = pts[np.all(np.isfinite(pts[:, :3]), axis=1)]
+        self.origin = pts[:, :2].min(axis=0) - cell_m
+        ij = np.floor((pts[:, :2] - self.origin) / cell_m).astype(np.int64)
+        self.top = np.full(tuple(ij.max(axis=0) + 2), -np.inf)
+        np.maximum.at(self.top, (ij[:, 0], ij[:, 1]), pts[:, 2])
+
+    def sweep_top(self, path_xy, radius_m, clearance_m=0.015):
+        """The highest point within radius_m + clearance_m of the x-y path (a polyline); -inf when none."""
+        path = np.asarray(path_xy, dtype=np.float64)[:, :2]
+        if not len(path):
+            return -math.inf
+        r = radius_m + clearance_m
+        dense = [path[0]]
+        for a, b in zip(path[:-1], path[1:]):             # points every half cell along the path
+            n = max(1, int(math.ceil(np.linalg.norm(b - a) / (self.cell_m / 2))))
+            dense.extend(a + (b - a) * (k / n) for k in range(1, n + 1))
+        dense = np.asarray(dense)
+        k = int(math.ceil(r / self.cell_m))
+        offsets = np.array([(i, j) for i in range(-k, k + 1) for j in range(-k, k + 1)
+                            if math.hypot(max(abs(i) - 0.5, 0), max(abs(j) - 0.5, 0)) * self.cell_m <= r])
+        ij = np.floor((dense - self.origin) / self.cell_m).astype(np.int64)
+        cells = (ij[:, None, :] + offsets[None, :, :]).reshape(-1, 2)
+        inside = np.all((cells >= 0) & (cells < self.top.shape), axis=1)
+        cells = cells[inside]
+        return float(self.top[cells[:, 0], cells[:, 1]].max()) if len(cells) else -math.inf
+
+
 def estimate_object(points, pick_position, table_z=None, radius_m=0.25, cell_m=0.01, min_cell_points=3,
-                    above_table_m=0.01, search_m=0.04) -> ObjectEstimate:
+                    above_table_m=0.01, search_m=0.04, target=None) -> ObjectEstimate:
     """The object at pick_position in a camera frame: points above the table, kept where they are dense on a
     1 cm x-y grid (drops the sparse sensor-noise points), the connected blob at (or within search_m of) the pick
     position is the object, the rest are obstacles. Gives the footprint centre and extents along the grasp yaw
-    (from grasp_yaw_from_cluster) and the top height."""
+    (from grasp_yaw_from_cluster) and the top height.
+
+    target: the object's cluster as perception segmented it ((N,3+) points), when known: the object is then the
+    frame's points in the grid cells of that cluster (grown by one cell), so a neighbour a noise speck away does not
+    merge into it; everything else dense is an obstacle."""
     xyz = _xyz(points)
     pick = np.asarray(pick_position, dtype=np.float64)
     if table_z is None:
@@ -192,6 +232,8 @@ def estimate_object(points, pick_position, table_z=None, radius_m=0.25, cell_m=0
     counts = np.zeros((n, n), dtype=int)
     np.add.at(counts, (ij[:, 0], ij[:, 1]), 1)
     occupied = counts >= min_cell_points
+    if target is not None:
+        return _estimate_in_cells(sel, ij, occupied, origin, n, cell_m, _xyz(target), table_z, above_table_m, empty)
     labels, nlab = ndimage.label(occupied, structure=np.ones((3, 3)))
     if nlab == 0:
         return empty
@@ -212,6 +254,25 @@ def estimate_object(points, pick_position, table_z=None, radius_m=0.25, cell_m=0
     obstacles = sel[(point_label != target) & (point_label > 0)]
     if len(obj) < 10:
         return empty
+    yaw = grasp_yaw_from_cluster(obj)
+    width, length, centre = extents_along(obj[:, :2], yaw)
+    top_z = float(np.percentile(obj[:, 2], 98))
+    return ObjectEstimate(True, centre, top_z, float(table_z), yaw, width, length, obj, obstacles)
+
+
+def _estimate_in_cells(sel, ij, occupied, origin, n, cell_m, target, table_z, above_table_m, empty):
+    target = target[target[:, 2] > table_z + above_table_m]
+    if len(target) < 10:
+        return empty
+    tij = np.clip(np.floor((target[:, :2] - origin) / cell_m).astype(int), 0, n - 1)
+    mine = np.zeros((n, n), dtype=bool)
+    mine[tij[:, 0], tij[:, 1]] = True
+    grown = ndimage.binary_dilation(mine, structure=np.ones((3, 3)))
+    dense = occupied[ij[:, 0], ij[:, 1]]
+    obj = sel[mine[ij[:, 0], ij[:, 1]] & dense]
+    if len(obj) < 10:                      # the fresh frame barely shows it: the cluster itself
+        obj = target
+    obstacles = sel[~grown[ij[:, 0], ij[:, 1]] & dense]
     yaw = grasp_yaw_from_cluster(obj)
     width, length, centre = extents_along(obj[:, :2], yaw)
     top_z = float(np.percentile(obj[:, 2], 98))
@@ -239,7 +300,7 @@ def opening_for(mode, width):
 def grasp_mode(width) -> Optional[str]:
     if width <= MAX_NARROW_WIDTH_M:
         return "narrow"
-    if WIDE_RANGE[0] + MIN_WIDE_SQUEEZE_M <= width <= WIDE_RANGE[1] - 2 * 0.008:
+    if WIDE_RANGE[0] + MIN_WIDE_SQUEEZE_M <= width <= WIDE_RANGE[1] - 0.01:
         return "wide"
     return None
 
@@ -286,35 +347,46 @@ def count_in_fingers(points, centre_xy, tool_z, yaw, opening, margin_m=0.008, sw
     return total
 
 
-def plan_grasp(estimate: ObjectEstimate, grasp_yaw=None, opening_step_m=0.005) -> Optional[GraspPlan]:
-    """The grasp for a perceived object: across its narrow side (or grasp_yaw if given), or across the long side
-    when that fits too and the fingers sweep fewer obstacle points there; None when neither side fits.
-    The fingers come down as wide open as the neighbours allow (the visible footprint can be short of the real
-    one, e.g. a bottle's hidden back half, and closing re-centres the object), never narrower than the width
-    plus CLEARANCE_M each side."""
+def _axis_plan(estimate: ObjectEstimate, yaw, opening_step_m) -> Optional[GraspPlan]:
+    """The grasp closing along `yaw`, or None when the object is too wide (or in the gap between the jaws' ranges)
+    that way. The fingers come down as wide open as the neighbours allow (the visible footprint can be short of
+    the real one, e.g. a bottle's hidden back half, and closing re-centres the object), never narrower than the
+    width plus CLEARANCE_M each side."""
+    width, _, centre = extents_along(estimate.points[:, :2], yaw)
+    mode = grasp_mode(width)
+    if mode is None:
+        return None
+    z = grasp_height(mode, estimate.top_z, estimate.table_z)
+    least = opening_for(mode, width)
+    best = None
+    for opening in np.arange(2 * FINGER_TRAVEL, least - 1e-9, -opening_step_m).tolist() + [least]:
+        hits = count_in_fingers(estimate.obstacles, centre, z, yaw, opening)
+        if best is None or hits < best[1]:
+            best = (opening, hits)
+        if hits == 0:
+            break
+    return GraspPlan(mode, (float(centre[0]), float(centre[1]), float(z)), float(yaw), float(best[0]), float(width),
+                     int(best[1]))
+
+
+def grasp_candidates(estimate: ObjectEstimate, grasp_yaw=None, opening_step_m=0.005):
+    """The grasps of a perceived object, best first: across its narrow side (or grasp_yaw if given) and across
+    its long side when that fits too; one whose open fingers would sweep no obstacle point goes first. Empty when
+    neither side fits the gripper. A grasp that closes on nothing is retried with the next."""
     yaws = [estimate.yaw if grasp_yaw is None else wrap_half_turn(grasp_yaw)]
     yaws.append(wrap_half_turn(yaws[0] + math.pi / 2))
-    candidates = []
+    ranked = []
     for rank, yaw in enumerate(yaws):
-        width, _, _ = extents_along(estimate.points[:, :2], yaw)
-        mode = grasp_mode(width)
-        if mode is None:
-            continue
-        z = grasp_height(mode, estimate.top_z, estimate.table_z)
-        least = opening_for(mode, width)
-        best = None
-        for opening in np.arange(2 * FINGER_TRAVEL, least - 1e-9, -opening_step_m).tolist() + [least]:
-            hits = count_in_fingers(estimate.obstacles, estimate.centre, z, yaw, opening)
-            if best is None or hits < best[1]:
-                best = (opening, hits)
-            if hits == 0:
-                break
-        plan = GraspPlan(mode, (float(estimate.centre[0]), float(estimate.centre[1]), float(z)), float(yaw),
-                         float(best[0]), float(width), int(best[1]))
-        candidates.append((plan.collisions > 0, rank, plan))
-    if not candidates:
-        return None
-    return min(candidates, key=lambda c: (c[0], c[1]))[2]
+        plan = _axis_plan(estimate, yaw, opening_step_m)
+        if plan is not None:
+            ranked.append((plan.collisions > 0, rank, plan))
+    return [plan for _, _, plan in sorted(ranked, key=lambda c: (c[0], c[1]))]
+
+
+def plan_grasp(estimate: ObjectEstimate, grasp_yaw=None, opening_step_m=0.005) -> Optional[GraspPlan]:
+    """The best of grasp_candidates, or None when neither side fits."""
+    candidates = grasp_candidates(estimate, grasp_yaw, opening_step_m)
+    return candidates[0] if candidates else None
 
 
 def blind_grasp(pick_position, table_z, grasp_yaw=None) -> GraspPlan:

@@ -1,9 +1,14 @@
-"""Dropbox placement (ROS-free): where in a dropbox to release the next item."""
+"""Dropbox placement (ROS-free): the dropbox as the collision map shows it, and where in it to release the next
+item."""
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
 # Where along a dropbox's long axis (offset from its centre) the gripper can release, gripper down: measured for the
-# RoboND boxes at y = +-0.71 with the PR2 stand-in (x in [-0.10, 0.20] reachable); drop_slots() ranks offsets per item.
-SLOT_RANGE = (-0.10, 0.20)
+# course's boxes at y = +-0.71 with the PR2 stand-in (x in [-0.10, 0.22] reachable at the carry heights);
+# drop_slots() ranks offsets per item.
+SLOT_RANGE = (-0.10, 0.22)
 
 
 def drop_slots(placed, half_length, slot_range, half_interior, depth_m=0.19, step_m=0.01):
@@ -27,3 +32,78 @@ def drop_slots(placed, half_length, slot_range, half_interior, depth_m=0.19, ste
         ranked.append((round(cost, 6), -abs(float(x)), float(x), under))
     ranked.sort()
     return [(x, under) for _, _, x, under in ranked]
+
+
+@dataclass(frozen=True)
+class DropboxEstimate:
+    """An open box as the collision map shows it around a place pose (world frame)."""
+    centre: tuple            # (x, y): the place pose's (the course's place pose is the box's origin)
+    long_yaw: float          # direction of the box's long side, in (-pi/2, pi/2] (facing +x)
+    half_long: float         # outer half extents along and across the long side
+    half_short: float
+    rim_z: float             # top of the walls
+    floor_z: float           # what the box stands on (its bottom)
+    points: int              # map points the estimate stands on
+    inner_floor_z: float = None   # its floor inside, as seen (default: 1 cm over floor_z)
+
+    def __post_init__(self):
+        if self.inner_floor_z is None:
+            object.__setattr__(self, "inner_floor_z", self.floor_z + 0.01)
+
+    def inner_half_long(self, wall_m=0.015):
+        return self.half_long - wall_m
+
+    def inner_half_short(self, wall_m=0.015):
+        return self.half_short - wall_m
+
+    def point_at(self, offset_m):
+        """(x, y) `offset_m` from the centre along the long side."""
+        return (self.centre[0] + offset_m * math.cos(self.long_yaw),
+                self.centre[1] + offset_m * math.sin(self.long_yaw))
+
+    def contains_xy(self, xy, margin_m=0.0):
+        """True where (N,2) points lie inside the box's inner footprint shrunk by margin_m."""
+        d = np.asarray(xy, dtype=np.float64).reshape(-1, 2) - self.centre
+        u = np.array([math.cos(self.long_yaw), math.sin(self.long_yaw)])
+        along, across = d @ u, d @ np.array([-u[1], u[0]])
+        return ((np.abs(along) <= self.inner_half_long() - margin_m)
+                & (np.abs(across) <= self.inner_half_short() - margin_m))
+
+
+def estimate_dropbox(points, place_position, search_radius_m=0.5, min_wall_height_m=0.05, min_points=30):
+    """The open box the collision map shows at a place pose, or None when nothing box-like is there.
+
+    The place pose is the box's origin (bottom centre): the points within search_radius_m of it in x-y that stand
+    more than min_wall_height_m above it are its walls (and whatever already lies in it). The box is taken as
+    symmetric about the place pose, so a box the camera saw only part of still comes out whole: its long side is
+    the major axis of those points, its half extents their robust largest distance from the centre along and
+    across it, its rim the robust top of the points near the walls."""
+    pts = np.asarray(points, dtype=np.float64)
+    place = np.asarray(place_position, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] < 3 or not len(pts) or place.shape != (3,) or not np.all(np.isfinite(place)):
+        return None
+    pts = pts[:, :3][np.all(np.isfinite(pts[:, :3]), axis=1)]
+    d = pts[:, :2] - place[:2]
+    near = pts[(np.hypot(d[:, 0], d[:, 1]) < search_radius_m) & (pts[:, 2] > place[2] + min_wall_height_m)
+               & (pts[:, 2] < place[2] + 0.6)]
+    if len(near) < min_points:
+        return None
+    rel = near[:, :2] - place[:2]
+    cov = rel.T @ rel / len(rel)                     # about the place pose, not the points' mean: half a box
+    vals, vecs = np.linalg.eigh(cov)                 # seen is still centred on its origin
+    major = vecs[:, 1] * (1.0 if vecs[0, 1] >= 0 else -1.0)     # an axis, not a direction: keep it facing +x
+    yaw = math.atan2(major[1], major[0])
+    along = np.abs(rel @ major)
+    across = np.abs(rel @ np.array([-major[1], major[0]]))
+    half_long, half_short = float(np.percentile(along, 99)), float(np.percentile(across, 99))
+    walls = (along > half_long - 0.04) | (across > half_short - 0.04)
+    rim = float(np.percentile(near[walls, 2], 95)) if walls.sum() >= 10 else float(np.percentile(near[:, 2], 95))
+    box = DropboxEstimate((float(place[0]), float(place[1])), yaw, half_long, half_short, rim, float(place[2]),
+                          int(len(near)))
+    # the floor inside: the lowest points within the walls (the camera looks down into the box)
+    low = pts[(pts[:, 2] > place[2] - 0.02) & (pts[:, 2] < rim - 0.05)]
+    inside = low[box.contains_xy(low[:, :2], margin_m=0.03)] if len(low) else low
+    if len(inside) >= 10:
+        box = DropboxEstimate(box.centre, yaw, half_long, half_short, rim, box.floor_z, box.points,
+                              float(np.percentile(inside[:, 2], 10)))
+    return box

@@ -203,7 +203,7 @@ class PerceptionNode:
         if result.reason and not result.clusters:
             rospy.logwarn_throttle(warn, f"perception_node: nothing found in this cloud: {result.reason}")
         self._publish(msg.header, recognition)
-        self.mover.update(recognition)
+        self.mover.update(recognition, msg.header.stamp)
         return recognition
 
     def _publish(self, header, recognition):

@@ -2,24 +2,30 @@
 to pick_place_routine requests (the seed's pr2_mover, without its shortcuts).
 
 The perception node hands every recognition to update(). Once the labels have been the same for ~stable_frames
-clouds the YAML of the scene is written (atomically, once); with ~execute the robot looks at the side tables for
-the collision map (/pr2/3d_map/points) and the requests are sent in pick-list order.
+clouds the YAML of the scene is written (atomically, once: the course's deliverable is that first stable result).
+With ~execute a thread of its own (never perception's worker: perception keeps publishing while the arm moves) then
+looks at the side tables for the collision map (/pr2/3d_map/points), and works through the pick list one request
+at a time (manipulation.pick_session): before each request it waits for a fresh stable recognition, made only of
+clouds taken after the robot was back at rest (not turned, the arm out of view: clouds stamped after the last turn
+or pick ended), publishes the map without the target and calls pick_place_routine. Every request sent and its
+answer go to executed_requests_<scene>.yaml.
 """
+import threading
+
 import rospy
 from geometry_msgs.msg import Pose
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64, Int32, String
 
-from ..manipulation.collision_map import CollisionMap
+from ..atomic import atomic_write_text
+from ..manipulation.collision_map import LOOK_AROUND_YAWS, CollisionMap
 from ..manipulation.pick_list import PickListError, parse_dropboxes, parse_pick_list
 from ..manipulation.pick_place import Detection, checked_scene_num, plan_pick_place, write_output_yaml
+from ..manipulation.pick_session import PickSession
 from ..manipulation.stabilizer import ResultStabilizer
 from ..perception.cloud import CloudFormatError, array_to_cloud_msg, cloud_msg_to_array
 
-# Look at the left, then the right side table. Not the full +-pi/2: turning in place, the stand-in's tucked arm
-# sweeps into the main table's front edge at ~1.44 rad (measured); at 1.2 rad the side table and its dropbox fill
-# the view (~25k dropbox points) and nothing is touched.
-SIDE_TABLE_YAWS = (1.2, -1.2)
+STABLE_RECOGNITION_TIMEOUT_S = 60.0      # waiting for a fresh stable result between picks
 
 
 class Pr2Mover:
@@ -36,10 +42,20 @@ class Pr2Mover:
         self.collision_map = CollisionMap()
         self.map_pub = rospy.Publisher("/pr2/3d_map/points", PointCloud2, queue_size=1, latch=True)
         self.turn_pub = rospy.Publisher("/pr2/world_joint_controller/command", Float64, queue_size=1)
+        self._fresh = threading.Condition()
+        self._fresh_after = None       # recognitions of clouds stamped before this are not used for decisions
+        self._fresh_queue = []         # (recognition, stamp) of fresh clouds since the session last looked
+        self._busy = False             # a request is in flight: the arm moves
+        self._session_thread = None
 
-    def update(self, recognition):
-        """Called with every recognition the node makes (the node's worker thread)."""
+    def update(self, recognition, stamp=None):
+        """Called with every recognition the node makes (the node's worker thread); stamp: its cloud's."""
+        stamp = stamp if stamp is not None else rospy.Time.now()
         self.last_recognition = recognition
+        with self._fresh:
+            if not self._busy and (self._fresh_after is None or stamp > self._fresh_after):
+                self._fresh_queue = (self._fresh_queue + [(recognition, stamp)])[-10:]
+                self._fresh.notify_all()
         if self.config.test_scene_num is not None:
             scene = self.config.test_scene_num
         else:
@@ -56,6 +72,8 @@ class Pr2Mover:
         if scene != self.scene_num:  # a new scene: start over
             self.scene_num, self.written = scene, None
             self.stabilizer.reset()
+        if self._session_thread is not None:     # executing: the first stable result is written already
+            return
         detections = [Detection(o.label, o.full_cluster, o.confidence) for o in recognition.objects]
         if not self.stabilizer.update(detections):
             return
@@ -79,10 +97,12 @@ class Pr2Mover:
         self.written = path
         rospy.loginfo("perception_node: wrote %s: %d of %d pick-list items%s", path, len(plan.requests),
                       len(pick_list), f" (missing: {[m.name for m in plan.missing]})" if plan.missing else "")
-        if self.config.execute:
-            self._execute(plan)
+        if self.config.execute and self._session_thread is None:
+            self._session_thread = threading.Thread(target=self._execute, args=(scene, pick_list, dropboxes),
+                                                    name="pr2_mover", daemon=True)
+            self._session_thread.start()
 
-    # --- collision map and looking around (the original's optional challenge) ---
+    # --- looking around (the original's optional challenge): the side tables for the collision map ---
 
     def _turn_to(self, yaw):
         """Command the world joint and wait until /joint_states says the robot is there."""
@@ -119,7 +139,7 @@ class Pr2Mover:
 
     def look_around(self):
         """Turn to each side table, add what the camera sees there to the collision map, and turn back."""
-        for yaw in SIDE_TABLE_YAWS:
+        for yaw in LOOK_AROUND_YAWS:
             if self._turn_to(yaw):
                 points = self._cloud_after(rospy.Time.now())
                 if points is not None:
@@ -132,27 +152,79 @@ class Pr2Mover:
         cloud = self.collision_map.without(target_name)
         self.map_pub.publish(array_to_cloud_msg(cloud, self.config.frame_id, rospy.Time.now()))
 
-    def _execute(self, plan):
+    # --- execution: one request at a time, a fresh stable recognition before each ---
+
+    def _mark_fresh(self):
+        """From now on only clouds taken after this moment count (the robot is back at rest)."""
+        with self._fresh:
+            self._fresh_after, self._fresh_queue = rospy.Time.now(), []
+
+    def _stable_recognition(self, timeout_s=STABLE_RECOGNITION_TIMEOUT_S):
+        """The recognition that completes ~stable_frames matching fresh ones, or None (timeout, shutdown)."""
+        stabilizer = ResultStabilizer(frames_required=self.config.stable_frames)
+        deadline = rospy.Time.now() + rospy.Duration(timeout_s)
+        while not rospy.is_shutdown() and rospy.Time.now() < deadline:
+            with self._fresh:
+                if not self._fresh_queue:
+                    self._fresh.wait(0.5)
+                queue, self._fresh_queue = self._fresh_queue, []
+            for recognition, _ in queue:
+                detections = [Detection(o.label, o.full_cluster, o.confidence) for o in recognition.objects]
+                if stabilizer.update(detections):
+                    return recognition
+        return None
+
+    def _execute(self, scene, pick_list, dropboxes):
         from ..srv import PickPlace
         try:
             rospy.wait_for_service("pick_place_routine", timeout=5.0)
         except rospy.ROSException:
             rospy.logwarn("perception_node: ~execute is on but pick_place_routine is not available; not executing")
             return
-        self.collision_map.set_scene(self.last_recognition)
         if self.config.look_around:
             self.look_around()
+        self._mark_fresh()
         call = rospy.ServiceProxy("pick_place_routine", PickPlace)
-        for req in plan.requests:
+        session = PickSession(scene, pick_list, dropboxes)
+        while not session.finished and not rospy.is_shutdown():
+            recognition = self._stable_recognition()
+            if recognition is None:
+                rospy.logwarn("perception_node: no fresh stable recognition in %.0f s; stopping the pick list",
+                              STABLE_RECOGNITION_TIMEOUT_S)
+                break
+            detections = [Detection(o.label, o.full_cluster, o.confidence) for o in recognition.objects]
+            req = session.next_request(detections)
+            if req is None:
+                rospy.loginfo("perception_node: nothing left on the pick list is in view (%s)",
+                              ", ".join(i.name for i in session.pending))
+                break
+            self.collision_map.set_scene(recognition)
             self._publish_map(req.object_name)  # the planner must not avoid the object it is about to grasp
+            with self._fresh:
+                self._busy = True
             try:
                 resp = call(Int32(req.test_scene_num), String(req.object_name), String(req.arm_name),
                             _pose(req.pick_position), _pose(req.place_position))
-                rospy.loginfo("perception_node: pick_place_routine %s -> %s", req.object_name, resp.success)
+                success, message = bool(resp.success), str(resp.message)
             except rospy.ServiceException as exc:
-                rospy.logerr(f"perception_node: pick_place_routine {req.object_name} failed: {exc}")
+                success, message = False, f"service call failed: {exc}"
+            finally:
+                with self._fresh:
+                    self._busy = False
+                self._mark_fresh()
+            (rospy.loginfo if success else rospy.logwarn)("perception_node: pick_place_routine %s -> %s: %s",
+                                                          req.object_name, success, message)
+            session.record(req, success, message)
+            self._write_executed(scene, session)
+        rospy.loginfo("perception_node: pick list done: %s", session.summary())
 
-
+    def _write_executed(self, scene, session):
+        import yaml
+        path = f"{self.config.output_dir}/executed_requests_{checked_scene_num(scene)}.yaml"
+        try:
+            atomic_write_text(path, yaml.safe_dump({"requests": session.executed}, sort_keys=False))
+        except OSError as exc:
+            rospy.logerr_throttle(self.config.warn_period_s, f"perception_node: cannot write {path}: {exc}")
 
 
 def _required_param(name):

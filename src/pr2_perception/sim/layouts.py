@@ -20,6 +20,7 @@ from .procedural import MAIN_TABLE_TOP, MAIN_TABLE_TOP_Z, OBJECTS
 from .world import Placement, SceneError, SceneSpec
 
 GROUPS = ("red", "green")
+LAYOUT_SCENE_BASE = 100               # a layout's test_scene_num is this + its seed (its output: output_<n>.yaml)
 TABLE_CENTRE_XY = (0.6, 0.0)          # the main table of the course's worlds (config/worlds/test1.yaml)
 
 
@@ -130,12 +131,18 @@ def _bounds(library, name) -> tuple:
     return library.info(name).bounds
 
 
+def layout_scene_num(seed):
+    return LAYOUT_SCENE_BASE + int(seed)
+
+
 def layout_from_name(name, library=None) -> Optional[Layout]:
-    """`layout_<seed>` (or `layout:<seed>`) -> that seed's layout; anything else -> None."""
+    """`layout_<seed>` (or `layout:<seed>`) -> that seed's layout (test_scene_num 100 + seed); else None."""
     for prefix in ("layout_", "layout:"):
         if str(name).startswith(prefix) and str(name)[len(prefix):].isdigit():
-            return random_layout(int(str(name)[len(prefix):]), library)
+            seed = int(str(name)[len(prefix):])
+            return random_layout(seed, library, test_scene_num=layout_scene_num(seed))
     return None
 
 
-__all__ = ["Layout", "random_layout", "layout_from_name", "footprint", "GROUPS"]
+__all__ = ["Layout", "random_layout", "layout_from_name", "layout_scene_num", "footprint", "GROUPS",
+           "LAYOUT_SCENE_BASE"]

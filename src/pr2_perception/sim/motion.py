@@ -1,11 +1,15 @@
-"""Arm motion for the PR2 stand-in: seeded IK chains, a collision check of joint paths against the static map and
-the perceived cloud, and trajectory following with the position motors stepped in simulation (ROS-free).
+"""Arm motion for the PR2 stand-in: seeded IK chains, a collision check of joint paths against obstacle bodies (the
+planning world's voxels of the collision map) and the perceived cloud, and trajectory following with the position
+motors stepped in simulation (ROS-free).
 
-Planning (ik_chain, path_clear) moves joints with resetJointState to evaluate configurations and always restores
-the arm before returning, with no stepSimulation in between: nothing physical happens while planning. Execution
-(ArmMover.follow) only ever sets motor targets and steps the world.
+Planning (ArmPlanner: ik_chain, path_clear, plan_path) moves joints with resetJointState to evaluate configurations
+and always restores them before returning, with no stepSimulation in between: nothing physical happens while
+planning. Give it the planning world's robot copy (planning_world.PlanningWorld), so the simulator keeps running
+meanwhile. Execution (ArmMover) only ever sets motor targets and steps the world, as generators that yield the
+simulated seconds of each step (the caller decides when the world steps: a node's main loop, a test, a bench).
 """
 import math
+import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import List, Optional, Sequence
@@ -33,28 +37,49 @@ def points_near_segment(points, a, b, radius):
 
 @dataclass(frozen=True)
 class Unfold:
-    """How an arm leaves its rest pose: with the robot turned by `turn` (rad, relative), rest -> exit -> ready
-    (straight joint segments), then the robot turns back with the arm at ready (tool high over the robot's side).
+    """How an arm leaves its rest pose: with the robot turned by `turn` (rad, relative), rest -> exit (a straight
+    joint segment) -> ready along `path` (exit first, ready last), then the robot turns back with the arm at ready
+    (tool high over the robot's side). Folding back is the same in reverse.
 
-    Why: tucked, the arm's elbow hangs below the table and dropbox rims, and lifting it must sweep it through the
-    gap between the main table's front corner and the dropbox, which is narrower than the elbow. Turned by ~0.45
-    rad towards the dropbox side, the shoulder's outermost pan swings the elbow up behind the dropbox instead."""
+    Why: tucked, the arm's elbow hangs below the table tops, and lifting it must sweep it through the gap between
+    the main table's front corner and the side table, which is narrower than the elbow. Turned by ~0.95 rad towards
+    the arm's side, the shoulder's outermost pan points the upper arm backwards, and the elbow swings up behind the
+    side table, where nothing stands."""
     turn: float
     exit: tuple
-    ready: tuple
+    path: tuple
+
+    @property
+    def ready(self):
+        return self.path[-1]
 
 
-# (turn, pan, lift) candidates for the left arm (mirrored for the right); the other joints stay at rest
-_UNFOLDS = ((0.45, 2.2, -0.3), (0.3, 2.2, -0.3), (0.45, 2.2, 0.0), (0.6, 2.2, -0.3))
-_READY_TOOL = ((0.25, 0.35, 0.95), (0.1, 0.4, 0.95))
+# (turn, pan, lift) candidates for the left arm (mirrored for the right); the other joints stay at rest. Measured
+# with the course's fixtures: only turns of ~0.95 rad get the elbow out behind the side table; much further, the
+# tucked arm on the other side meets the main table's front edge (at ~1.25 rad).
+_UNFOLDS = ((0.95, 2.2, -0.3), (0.95, 2.28, -0.3), (1.0, 2.2, -0.3), (0.9, 2.28, -0.3), (0.95, 2.2, -0.45))
+_READY_TOOL = ((0.25, 0.35, 0.95), (0.1, 0.4, 0.95), (0.2, 0.3, 1.0))
+
+
+class PlanningTimeout(Exception):
+    """The planning budget ran out (see ArmPlanner.deadline)."""
 
 
 class ArmPlanner:
-    """IK and path checks for one robot in one simulator (sim.robot, sim.client)."""
+    """IK and path checks for one robot in one pybullet client (the planning world's copy).
 
-    def __init__(self, robot, client):
+    deadline: time.monotonic() after which long searches (plan_path, unfold) raise PlanningTimeout; None: no limit.
+    ik_random_seeds: random IK restarts per pose (an unreachable pose costs all of them)."""
+
+    def __init__(self, robot, client, ik_random_seeds=8):
         self.robot = robot
         self.client = client
+        self.deadline = None
+        self.ik_random_seeds = ik_random_seeds
+
+    def check_deadline(self, what="planning"):
+        if self.deadline is not None and time.monotonic() > self.deadline:
+            raise PlanningTimeout(what)
 
     def _arm_indices(self, side):
         return [self.robot.joints[n].index for n in self.robot.arm_joint_names(side)]
@@ -81,75 +106,145 @@ class ArmPlanner:
         finally:
             p.resetJointState(self.robot.body, idx, saved[0], saved[1], physicsClientId=self.client)
 
+    @contextmanager
+    def at_torso(self, height_m):
+        """Evaluate with the torso lifted to height_m (joint state restored afterwards, motor untouched)."""
+        idx = self.robot.joints["torso_lift_joint"].index
+        saved = p.getJointState(self.robot.body, idx, physicsClientId=self.client)[:2]
+        p.resetJointState(self.robot.body, idx, float(height_m), 0.0, physicsClientId=self.client)
+        try:
+            yield
+        finally:
+            p.resetJointState(self.robot.body, idx, saved[0], saved[1], physicsClientId=self.client)
+
+    def _robot_hits(self, obstacles, links, margin_m):
+        """A link (of `links`, default all) within margin_m of the obstacles, or None. obstacles: the planning
+        world's voxels (anything with hits(links, margin_m)) or bodies to test one by one."""
+        if hasattr(obstacles, "hits"):
+            return obstacles.hits(links, margin_m)
+        for body in obstacles:
+            for c in p.getClosestPoints(self.robot.body, body, margin_m, physicsClientId=self.client):
+                if links is None or c[3] in links:
+                    return c[3]
+        return None
+
+    def arm_links(self, side):
+        return {i for n, i in self.robot.links.items() if n.startswith(side + "_")}
+
+    def turn_clear(self, side, q, yaw_from, yaw_to, obstacles, margin_m=0.01, step_rad=0.1):
+        """True when the whole robot, with `side`'s arm at q (the other as it is), can turn from yaw_from to yaw_to
+        without coming within margin_m of an obstacle body."""
+        saved = self._save(side)
+        try:
+            self._set(side, q)
+            n = max(1, int(math.ceil(abs(yaw_to - yaw_from) / step_rad)))
+            for y in np.linspace(yaw_from, yaw_to, n + 1):
+                with self.at_yaw(y):
+                    if self._robot_hits(obstacles, None, margin_m) is not None:
+                        return False
+            return True
+        finally:
+            self._restore(side, saved)
+
     def unfold(self, side, rest, fixtures, margin_m=0.015) -> Optional[Unfold]:
-        """A verified way out of `rest` (see Unfold), or None."""
+        """A verified way out of `rest` (see Unfold) among the obstacle bodies `fixtures`, or None. The turns are
+        checked for the whole robot (the other arm swings round too), the arm's own moves for its links."""
         sign = 1.0 if side == "left" else -1.0
         hits = self.collision_checker(side, fixtures, margin_m=margin_m)
         yaw0 = self.robot.world_yaw()
         saved = self._save(side)
         try:
             for turn, pan, lift in _UNFOLDS:
+                self.check_deadline("unfolding the arm")
                 exit_q = list(rest)
                 exit_q[0], exit_q[1] = sign * pan, lift
+                if not self.turn_clear(side, rest, yaw0, yaw0 + sign * turn, fixtures, margin_m):
+                    continue
+                with self.at_yaw(yaw0 + sign * turn):
+                    if hits(exit_q) is not None or self._edge_hits(hits, rest, exit_q, 0.05) is not None:
+                        continue
                 for tool in _READY_TOOL:
                     with self.at_yaw(yaw0):
-                        ready = self.ik_from(side, rest, (tool[0], sign * tool[1], tool[2]), GRIPPER_DOWN)
-                    if ready is None:
+                        ready = self.ik_from(side, rest, (tool[0], sign * tool[1], tool[2]), GRIPPER_DOWN,
+                                             random_seeds=40)
+                    if ready is None or not self.turn_clear(side, ready, yaw0 + sign * turn, yaw0, fixtures,
+                                                            margin_m):
                         continue
-                    ok = True
-                    self._set(side, rest)
-                    for y in np.linspace(yaw0, yaw0 + sign * turn, 7):      # turning with the arm tucked
-                        with self.at_yaw(y):
-                            ok = ok and hits(rest) is None
                     with self.at_yaw(yaw0 + sign * turn):
-                        ok = ok and hits(exit_q) is None and self._edge_hits(hits, rest, exit_q, 0.05) is None \
-                            and self._edge_hits(hits, exit_q, ready, 0.05) is None
-                    for y in np.linspace(yaw0 + sign * turn, yaw0, 7):      # turning back with the arm up
-                        with self.at_yaw(y):
-                            ok = ok and hits(ready) is None
-                    if ok:
-                        return Unfold(sign * turn, tuple(exit_q), tuple(ready))
+                        path = self.plan_path(side, exit_q, ready, fixtures, margin_m=margin_m, max_iterations=300)
+                    if path is not None:
+                        return Unfold(sign * turn, tuple(exit_q), tuple(tuple(q) for q in path))
             return None
         finally:
             self._restore(side, saved)
 
-    def ik_from(self, side, seed, position, orientation) -> Optional[List[float]]:
-        """solve_ik started from `seed` (the robot tries its current configuration first)."""
+    def unfold_clear(self, side, unfold, rest, fixtures, margin_m=0.015):
+        """True when a known unfold is still collision-free among `fixtures` (a new map)."""
+        yaw0 = self.robot.world_yaw()
+        if not (self.turn_clear(side, rest, yaw0, yaw0 + unfold.turn, fixtures, margin_m)
+                and self.turn_clear(side, unfold.ready, yaw0 + unfold.turn, yaw0, fixtures, margin_m)):
+            return False
+        with self.at_yaw(yaw0 + unfold.turn):
+            return self.path_clear(side, [list(rest), list(unfold.exit)] + [list(q) for q in unfold.path], fixtures,
+                                   margin_m=margin_m)[0]
+
+    def ik_from(self, side, seed, position, orientation, random_seeds=None, only_seed=False) -> Optional[List[float]]:
+        """solve_ik started from `seed` (the robot tries its current configuration first); only_seed: from the
+        seed alone (the next small step of a path: a solution far from it would be a jump anyway)."""
+        self.check_deadline("solving inverse kinematics")
         saved = self._save(side)
         try:
             self._set(side, seed)
-            return self.robot.solve_ik(side, position, orientation)
+            if only_seed:
+                return self.robot.solve_ik(side, position, orientation, random_seeds=0, fixed_seeds=False)
+            return self.robot.solve_ik(side, position, orientation,
+                                       random_seeds=self.ik_random_seeds if random_seeds is None else random_seeds)
         finally:
             self._restore(side, saved)
 
-    def ik_chain(self, side, seed, poses, max_joint_step=0.6) -> Optional[List[List[float]]]:
+    def ik_chain(self, side, seed, poses, max_joint_step=0.6, partial=False,
+                 seed_is_on_path=False) -> Optional[List[List[float]]]:
         """IK for a sequence of (position, orientation) poses, each seeded from the previous solution; None when a
         pose is unreachable or the arm would have to jump (a joint moving > max_joint_step between close poses:
-        an elbow or wrist flip, which a straight Cartesian segment must not contain)."""
+        an elbow or wrist flip, which a straight Cartesian segment must not contain). partial: return the
+        solutions up to the first pose that fails instead of None. seed_is_on_path: the seed is the solution
+        of the pose just before the first (so the first is a small step too)."""
         out, q = [], list(seed)
         for k, (pos, orn) in enumerate(poses):
-            sol = self.ik_from(side, q, pos, orn)
+            step = k > 0 or seed_is_on_path
+            sol = self.ik_from(side, q, pos, orn, only_seed=step)
+            for nudge in ((0.05, 1), (0.1, 2)) if sol is None and step else ():
+                # stuck at a joint limit: restart from the seed nudged a little (far seeds would give a jump)
+                rng = np.random.default_rng(nudge[1])
+                sol = self.ik_from(side, [v + rng.uniform(-nudge[0], nudge[0]) for v in q], pos, orn, only_seed=True)
+                if sol is not None:
+                    break
+            if sol is not None and step and max(abs(a - b) for a, b in zip(sol, q)) > max_joint_step:
+                sol = None
             if sol is None:
-                return None
-            if k > 0 and max(abs(a - b) for a, b in zip(sol, q)) > max_joint_step:
-                return None
+                return out if partial else None
             out.append(sol)
             q = sol
         return out
 
     def tool_positions(self, side, qs):
         """Forward kinematics of the tool frame for each configuration (restores the arm)."""
+        return np.asarray([pose[0] for pose in self.tool_poses(side, qs)]) if len(qs) else np.zeros((0, 3))
+
+    def tool_poses(self, side, qs):
+        """(position, orientation) of the tool frame for each configuration (restores the arm)."""
         saved = self._save(side)
         tool = self.robot.links[f"{side}_gripper_tool_frame"]
         out = []
         try:
             for q in qs:
                 self._set(side, q)
-                out.append(p.getLinkState(self.robot.body, tool, computeForwardKinematics=True,
-                                          physicsClientId=self.client)[4])
+                state = p.getLinkState(self.robot.body, tool, computeForwardKinematics=True,
+                                       physicsClientId=self.client)
+                out.append((tuple(state[4]), tuple(state[5])))
         finally:
             self._restore(side, saved)
-        return np.asarray(out)
+        return out
 
     def arm_segments(self, side):
         """The arm's capsules (a, b, radius) at its current joint state."""
@@ -168,13 +263,13 @@ class ArmPlanner:
         return out
 
     def collision_checker(self, side, fixtures=(), cloud=None, margin_m=0.015, cloud_margin_m=0.01,
-                          ignore_cloud_within=None, min_points=3):
-        """A function q -> None (free) or a description of what the arm at q hits: any arm link within margin_m
-        of a fixture body (the static map), or cloud points ((N,3), objects seen on the table) within
-        cloud_margin_m of the arm's capsules (ARM_CAPSULES; min_points of them: a stray speck is not an object).
-        ignore_cloud_within: (centre_xy, radius) of cloud
-        points not to test (the object being approached). The caller restores the arm (see path_clear)."""
-        arm_links = {i for n, i in self.robot.links.items() if n.startswith(side + "_")}
+                          ignore_cloud_within=None, min_points=3, links=None):
+        """A function q -> None (free) or a description of what the arm at q hits: an arm link (or one of `links`)
+        within margin_m of an obstacle body (the planning world's voxels), or cloud points ((N,3), objects seen
+        on the table) within cloud_margin_m of the arm's capsules (ARM_CAPSULES; min_points of them: a stray
+        speck is not an object). ignore_cloud_within: (centre_xy, radius) of cloud points not to test (the object
+        being approached). The caller restores the arm (see path_clear)."""
+        arm_links = self.arm_links(side) if links is None else set(links)
         pts = None
         if cloud is not None and len(cloud):
             pts = np.asarray(cloud, dtype=np.float64)[:, :3]
@@ -183,15 +278,12 @@ class ArmPlanner:
                 pts = pts[np.hypot(pts[:, 0] - c[0], pts[:, 1] - c[1]) > r]
             if not len(pts):
                 pts = None
-        body = self.robot.body
         top = None if pts is None else float(pts[:, 2].max())
 
         def hits(q):
             self._set(side, q)
-            for fixture in fixtures:
-                for c in p.getClosestPoints(body, fixture, margin_m, physicsClientId=self.client):
-                    if c[3] in arm_links:
-                        return f"fixture body {fixture}"
+            if self._robot_hits(fixtures, arm_links, margin_m) is not None:
+                return "an obstacle of the collision map"
             if pts is not None:
                 for a, b, r in self.arm_segments(side):
                     if min(a[2], b[2]) - r - cloud_margin_m > top:
@@ -239,7 +331,8 @@ class ArmPlanner:
                   max_iterations=1500, extend_rad=0.4, **kwargs) -> Optional[List[List[float]]]:
         """A free joint path from q_start to q_goal: the straight one if free, else RRT-Connect in the arm's joint
         limits (continuous joints within half a turn of the start) followed by shortcutting; None if none found.
-        Deterministic for a given seed."""
+        The start itself is not tested (the arm is there). Deterministic for a given seed; PlanningTimeout past
+        the deadline."""
         hits = self.collision_checker(side, fixtures, cloud, **kwargs)
         saved = self._save(side)
         try:
@@ -275,6 +368,7 @@ class ArmPlanner:
                 return out
 
             for it in range(max_iterations):
+                self.check_deadline("searching a collision-free path")
                 target = b if it % 10 == 0 else rng.uniform(lo, hi)
                 grow, other = trees[it % 2], trees[(it + 1) % 2]
                 k = extend(grow, target)
@@ -308,7 +402,9 @@ class ArmPlanner:
 
 
 class ArmMover:
-    """Moves an arm by its position motors (Pr2Standin.command_arm_joints) while stepping the simulator."""
+    """Moves the simulator's robot by its position motors (Pr2Standin.command_arm_joints). Every motion is a
+    generator: it sets motor targets, steps the world CONTROL_DT at a time and yields the seconds stepped, and
+    returns its result when done (drive it with run_steps, or step it from a node's main loop)."""
 
     CONTROL_DT = 1.0 / 60.0
 
@@ -319,6 +415,10 @@ class ArmMover:
 
     def _vmax(self, side):
         return np.array([self.robot._max_velocity[n] for n in self.robot.arm_joint_names(side)])
+
+    def _step(self, seconds):
+        self.sim.step(seconds)
+        return seconds
 
     def follow(self, side, qs: Sequence[Sequence[float]], cartesian_speed=None, tool_path=None, settle_tol=0.01,
                settle_max_s=1.0, monitor=None, speed_fraction=None):
@@ -337,13 +437,14 @@ class ArmMover:
             n = max(1, int(math.ceil(t / self.CONTROL_DT)))
             for i in range(1, n + 1):
                 self.robot.command_arm_joints(side, (current + (target - current) * (i / n)).tolist())
-                self.sim.step(self.CONTROL_DT)
+                yield self._step(self.CONTROL_DT)
                 if monitor is not None:
                     reason = monitor()
                     if reason:
                         return reason
             current = target
-        return self.settle(side, current, settle_tol, settle_max_s)
+        yield from self.settle(side, current, settle_tol, settle_max_s)
+        return None
 
     def settle(self, side, q, tol=0.01, max_s=1.0):
         waited = 0.0
@@ -351,30 +452,56 @@ class ArmMover:
             err = np.max(np.abs(np.asarray(self.robot.arm_joint_values(side)) - np.asarray(q)))
             if err < tol:
                 return None
-            self.sim.step(self.CONTROL_DT)
+            yield self._step(self.CONTROL_DT)
             waited += self.CONTROL_DT
         return None
 
     def turn(self, yaw, max_velocity=1.0, tol=0.005, max_s=3.0):
-        """Turn the robot in place (world_joint) to `yaw` under stepSimulation."""
+        """Turn the robot in place (world_joint) to `yaw`; returns True when it got there."""
         self.robot.command_world_yaw(yaw, max_velocity=max_velocity)
         waited = 0.0
         while waited < max_s and abs(self.robot.world_yaw() - yaw) > tol:
-            self.sim.step(self.CONTROL_DT)
+            yield self._step(self.CONTROL_DT)
             waited += self.CONTROL_DT
+        return abs(self.robot.world_yaw() - yaw) <= tol
 
     def gripper(self, side, opening, max_s=1.0, min_s=0.2):
         """Command an opening and step until the fingers stop (reached or blocked by an object)."""
         self.robot.command_gripper(side, opening)
         waited, last = 0.0, self.robot.gripper_opening(side)
         while waited < max_s:
-            self.sim.step(self.CONTROL_DT)
+            yield self._step(self.CONTROL_DT)
             waited += self.CONTROL_DT
             now = self.robot.gripper_opening(side)
             if waited >= min_s and abs(now - last) < 1e-4:
                 break
             last = now
         return self.robot.gripper_opening(side)
+
+    def lift_torso(self, height_m, tol=0.003, max_s=8.0):
+        """Raise or lower the torso to height_m (the arms held as they are); returns True when it got there."""
+        self.robot.command_torso(height_m)
+        waited = 0.0
+        while waited < max_s and abs(self.robot.torso_height() - height_m) > tol:
+            yield self._step(self.CONTROL_DT)
+            waited += self.CONTROL_DT
+        return abs(self.robot.torso_height() - height_m) <= tol
+
+    def wait(self, seconds):
+        """Let the world run for `seconds` (motors holding)."""
+        waited = 0.0
+        while waited < seconds - 1e-9:
+            yield self._step(min(self.CONTROL_DT, seconds - waited))
+            waited += self.CONTROL_DT
+
+
+def run_steps(steps):
+    """Drive a motion generator to its end (the world steps as fast as it can); returns its result."""
+    try:
+        while True:
+            next(steps)
+    except StopIteration as done:
+        return done.value
 
 
 def polar_route(centre_xy, start, end, bump_m=0.0, step_m=0.05):

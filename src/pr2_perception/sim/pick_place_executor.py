@@ -1,26 +1,36 @@
 """The pick_place_routine without ROS: pick an object at a perceived position with one arm of the PR2 stand-in and
-drop it into a dropbox, in the pybullet world (the lead's ROS service wraps PickPlaceExecutor.execute).
+drop it into a dropbox, in the pybullet world (pr2_sim's service drives PickPlaceExecutor.steps from its main loop;
+benches and tests call execute()).
 
-What the executor knows about the object comes from perception only: the requested pick position (the cluster
-centroid), the caller's grasp yaw if given, and a fresh camera frame cut around the pick position (grasp.py): the
-object's footprint, top and grasp axis there, and everything else on the table as obstacles. The static map
-(tables, dropboxes: the scene's fixtures) is known, as a robot knows its workcell. Ground truth (object_states,
-contact points with the held body) is read for the outcome only: which body was picked, where it ended, what moved.
+What the executor knows of the world comes from perception only: the request (object name, arm, the pick position
+= the cluster's centroid, the place position = the dropbox's origin), the collision map pr2_mover publishes (the
+perceived table, the side tables and dropboxes seen while turned, the objects but the target) and a fresh head-camera
+frame taken at the start of the pick (grasp.py: the object's footprint, top and grasp axis there, and the neighbours
+as obstacles). It never reads a fixture's geometry from the world file. Planning runs in a world of its own
+(planning_world.PlanningWorld: a copy of the robot and the map as voxels). Ground truth (object_states, which body
+the fingers touch) is read for the outcome only: which body was picked, where it ended, what moved.
 
-A pick: plan everything first (IK chains, collision checks; motion.py), so an unreachable pose fails before the
-arm moves; then turn and unfold the arm out of its rest pose (motion.Unfold), approach high above the object, open,
-come down, close, lift, carry round the shoulder to a free slot of the dropbox (placement.drop_slots), lower, open,
-and go back to rest the way it came. Every motion is position-motor targets stepped in simulation.
+A pick: plan everything first (IK chains, collision checks: motion.py), within a wall-time budget, so an unreachable
+pose fails before the arm moves; then unfold the arm out of its rest pose (motion.Unfold), turn the base when the
+object is out of the arm's reach from where the robot stands (the PR2 turns in place on its world joint), approach
+high above the object, open, come down, close, lift, turn back, carry round the shoulder to a free slot of the
+dropbox (placement.drop_slots), lower, open, and go back to rest the way it came. When the fingers close on nothing,
+the arm comes back up and tries the next grasp (the other axis of the footprint, or the other jaw). Every motion is
+position-motor targets stepped in simulation.
 
 Grasping is by contact and friction: the stepped fingers (grasp.py) close on the object under their motors' force;
-no constraint attaches it. A grasp counts only if both fingers touch the same body; the fingers closing fully or
-touching nothing ends the pick cleanly.
+no constraint attaches it. The gripper holds something when its fingers stopped apart with both touching it (what a
+gripper's encoders and finger pads tell).
 
-Keep one executor per simulator: it remembers where it dropped earlier items (the camera cannot see the boxes).
+steps() is a generator: it yields the simulated seconds of each control step, or a PlanCall (a piece of planning
+that must not run on the simulator's thread: run it anywhere and send its result back); it returns the outcome.
+Keep one executor per simulator: it remembers where it dropped earlier items (the camera cannot see into the boxes).
 """
+import hashlib
 import itertools
 import logging
 import math
+import time
 from collections import defaultdict
 from dataclasses import dataclass, field
 from typing import List, Optional, Sequence, Tuple
@@ -31,14 +41,33 @@ import pybullet as p
 from ..evaluation.outcomes import in_dropbox, knocked_objects
 from ..manipulation import grasp as G
 from ..manipulation.collision_map import thin
-from ..manipulation.placement import SLOT_RANGE, drop_slots
-from .motion import ArmMover, ArmPlanner, interpolate_poses, polar_route
+from ..manipulation.placement import SLOT_RANGE, drop_slots, estimate_dropbox
+from .motion import ArmMover, ArmPlanner, PlanningTimeout, interpolate_poses, polar_route
+from .planning_world import PlanningWorld
 from .robot import REST, SIDES
 
 APPROACH_ABOVE_M = 0.08          # slow final descent over this height
-RELEASE_ABOVE_RIM_M = 0.04       # the held object's bottom this far above the dropbox rim when let go
+RELEASE_ABOVE_RIM_M = 0.04       # the held object's bottom this far above the dropbox rim when let go high
+RELEASE_GAP_M = 0.05             # ... or this far above what is under it in the box when let go low (preferred)
+CARRY_CLEARANCE_M = 0.03         # the held object's bottom at least this far above the rim while carried in
 CARRY_HIT_TOLERANCE = 15       # perceived points a carry route may sweep (stray noise cells) and still count as free
+MAP_HIT_TOLERANCE = 2          # collision-map points (2 cm cells, noise filtered) a held object may sweep
 CARRY_HEIGHTS = (0.95, 0.92, 0.89, 0.86, 0.83)
+# Base turns tried when the pick is out of the arm's reach from where the robot stands (smallest first). Up to
+# 1.0 rad: further, the other arm (tucked) would sweep the main table's front edge if the turn went wrong.
+BASE_YAWS = (0.0, 0.35, 0.7, 1.0)
+MAX_GRASP_ATTEMPTS = 3
+DRAW_IN_RADIUS_M = 0.55          # a turned pick draws the object in to this far from the robot's axis first
+DESCENT_CHECKED_LINKS = ("shoulder_lift_link", "upper_arm_link", "elbow_flex_link", "forearm_link",
+                         "wrist_flex_link")
+# The gripper pointing down reaches no higher than ~1.0 m over the dropboxes with the torso down: a tall object must
+# come over the rim (0.805 m) higher than that, so the torso lifts for the carry, by as little as it takes and at
+# most this much (the tucked arm's elbow rises under the side table's top with it: 2.3 cm clear at 0.2 m; the
+# map's voxels are grown by a cm already, so that check allows no further margin).
+COMFORTABLE_OVER_BOX_Z = 0.93
+MAX_TORSO_LIFT_M = 0.2
+HOLD_MIN_OPENING_M = 0.003       # fingers closed further than this hold nothing
+DEFAULT_PLANNING_BUDGET_S = 6.0
 
 
 @dataclass
@@ -54,342 +83,872 @@ class PickPlaceOutcome:
     dropped: bool = False                    # held, then lost before the dropbox (or bounced out)
     knocked: List[str] = field(default_factory=list)
     grasp: Optional[G.GraspPlan] = None
+    failure: str = ""                        # "", bad request, not perceived, unreachable, no path, planning time,
+    #                                          grasp, dropped, wrong object, not in box
+    base_yaw: float = 0.0                    # the base turn the pick used
+    attempts: int = 0                        # grasps tried
+    planning_wall_s: float = 0.0             # wall time spent planning (all calls)
     phases: dict = field(default_factory=dict)   # phase -> simulated seconds
 
 
+class PlanCall:
+    """A piece of planning (fn(*args)) that a driver runs off the simulator's thread; its result goes back into
+    the generator that yielded it."""
+
+    def __init__(self, fn, *args):
+        self.fn, self.args = fn, args
+
+    def __call__(self):
+        return self.fn(*self.args)
+
+
+def drive(steps):
+    """Run an executor generator to its end in this thread (PlanCalls inline); returns its result."""
+    try:
+        value = next(steps)
+        while True:
+            value = steps.send(value() if isinstance(value, PlanCall) else None)
+    except StopIteration as done:
+        return done.value
+
+
 class _Abort(Exception):
-    pass
+    def __init__(self, message, failure):
+        super().__init__(message)
+        self.failure = failure
+
+
+@dataclass
+class _Perceived:
+    table_z: float
+    estimate: G.ObjectEstimate
+    obstacles: np.ndarray                    # dense points of everything on the table but the target (fresh frame)
+    grasps: list                             # GraspPlan candidates, best first
+
+
+@dataclass
+class _Plan:
+    grasp: G.GraspPlan
+    base_yaw: float
+    unfold: object
+    approach: list
+    descend: list
+    lift: list
+    carry: list
+    lower: list
+    home: list
+    slot: tuple
+    box_key: tuple
+    torso: float = 0.0                     # torso lift for the carry (0: down)
 
 
 class PickPlaceExecutor:
-    def __init__(self, sim, logger=None, speed_fraction=0.6, free_speed_fraction=0.8, descend_speed=0.25,
-                 approach_speed=0.08, lift_speed=0.2, carry_speed=0.35, release_speed=0.3):
-        """speed_fraction: of each joint's velocity limit while holding an object; free_speed_fraction: with
-        empty hands. *_speed: tool speeds (m/s) of the Cartesian segments."""
+    def __init__(self, sim, logger=None, planning_budget_s=DEFAULT_PLANNING_BUDGET_S, speed_fraction=0.7,
+                 free_speed_fraction=1.0, descend_speed=0.25, approach_speed=0.08, lift_speed=0.2, carry_speed=0.35,
+                 release_speed=0.3):
+        """planning_budget_s: wall time a request may spend planning its pick (None: unlimited); speed_fraction:
+        of each joint's velocity limit while holding an object; free_speed_fraction: with empty hands.
+        *_speed: tool speeds (m/s) of the Cartesian segments."""
         self.sim = sim
         self.robot = sim.robot
         self.log = logger or logging.getLogger(__name__)
-        self.planner = ArmPlanner(sim.robot, sim.client)
+        self.planning_budget_s = planning_budget_s
+        self.world = PlanningWorld()
+        self.planner = ArmPlanner(self.world.robot, self.world.client)
         self.mover = ArmMover(sim, speed_fraction)
         self.descend_speed, self.approach_speed = descend_speed, approach_speed
         self.lift_speed, self.carry_speed, self.release_speed = lift_speed, carry_speed, release_speed
         self.free_speed_fraction = free_speed_fraction
-        self._placed = defaultdict(list)         # dropbox name -> [(offset, half length, height)] dropped there
-        self._unfolds = {}                       # (arm, heading) -> motion.Unfold (the static map is fixed)
+        self._placed = defaultdict(list)         # dropbox (rounded place x, y) -> [(offset, half length, height)]
+        self._map_points = np.zeros((0, 3))
         self._scene_obstacles = np.zeros((0, 3))
+        self._unfolds = {}                       # arm -> the last motion.Unfold found
+        self._box_reach = {}                     # (arm, box) -> some slot in reach
+        self._heights, self._heights_key = G.HeightMap(np.zeros((0, 3))), None
+        self._why = defaultdict(int)             # planning failures by kind, for the log
 
-    # --- the static map ---------------------------------------------------------------------------------------
-    def _fixtures(self):
-        objects = set(self.sim.object_names())
-        return {n: s for n, s in self.sim.object_states().items() if n not in objects}
+    def close(self):
+        self.world.close()
 
+    # --- the routine ------------------------------------------------------------------------------------------
+    def execute(self, object_name, arm, pick_position, place_position, collision_map=None, grasp_yaw=None,
+                target_points=None) -> PickPlaceOutcome:
+        """One pick and place, start to end (the world steps as fast as it can; planning inline)."""
+        return drive(self.steps(object_name, arm, pick_position, place_position, collision_map, grasp_yaw,
+                                target_points))
+
+    def steps(self, object_name, arm, pick_position, place_position, collision_map=None, grasp_yaw=None,
+              target_points=None):
+        """The pick as a generator (see the module docstring). collision_map: (N,3+) perceived points, the target
+        removed (what /pr2/3d_map/points carries); target_points: the target's cluster as perception segmented
+        it, when known (grasp.estimate_object)."""
+        start = self.sim.sim_time_s
+        out = PickPlaceOutcome(False, "", 0.0, object_name=str(object_name), arm=str(arm))
+        try:
+            pick, place = self._checked_request(object_name, arm, pick_position, place_position, collision_map)
+        except _Abort as exc:
+            out.message, out.failure = str(exc), exc.failure
+            self.log.warning("pick %r (%s arm): %s", object_name, arm, out.message)
+            return out
+        before = self.sim.object_states()                  # evaluation only
+        frame = self.sim.capture().points[:, :3].astype(np.float64)   # the head camera, now
+        state = self.robot.joint_positions()
+        target = None if target_points is None or not len(target_points) else \
+            np.asarray(target_points, dtype=np.float64)[:, :3]
+        planned = yield PlanCall(self._timed, out, self._plan_pick, arm, pick, place, (frame, target), state,
+                                 np.asarray(collision_map, dtype=np.float64)[:, :3], grasp_yaw, 0, None, None)
+        moved = False
+        try:
+            if isinstance(planned, _Abort):
+                raise planned
+            perceived, plan = planned
+            moved = True
+            yield from self._run(out, arm, pick, place, perceived, plan, state)
+        except _Abort as exc:
+            out.message, out.failure = str(exc), exc.failure
+            if moved:
+                yield from self._go_home(arm, out)
+        yield from self._settle(2.0)
+        self._evaluate(out, before, place)
+        out.sim_time_s = self.sim.sim_time_s - start
+        (self.log.info if out.success else self.log.warning)("pick %s (%s arm): %s in %.1f s sim", object_name, arm,
+                                                             out.message, out.sim_time_s)
+        return out
+
+    def _checked_request(self, object_name, arm, pick_position, place_position, collision_map):
+        if not isinstance(object_name, str) or not object_name.strip():
+            raise _Abort(f"object_name must name the object to pick, got {object_name!r}", "bad request")
+        if arm not in SIDES:
+            raise _Abort(f"arm must be one of {SIDES}, got {arm!r}", "bad request")
+        poses = []
+        for what, value in (("pick", pick_position), ("place", place_position)):
+            try:
+                v = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise _Abort(f"{what} position {value!r} is not three numbers", "bad request") from None
+            if v.shape != (3,) or not np.all(np.isfinite(v)):
+                raise _Abort(f"{what} position {value!r} is not three finite numbers", "bad request")
+            poses.append(v)
+        cmap = None if collision_map is None else np.asarray(collision_map)
+        if cmap is None or cmap.ndim != 2 or cmap.shape[1] < 3 or not len(cmap):
+            raise _Abort("the collision map is empty: the planner has no perceived world to plan in", "bad request")
+        return poses
+
+    def _timed(self, out, fn, *args):
+        """Run a planning function with the budget's deadline; returns its result, or the _Abort it raised."""
+        t0 = time.monotonic()
+        budget = self.planning_budget_s
+        remaining = None if budget is None else budget - out.planning_wall_s
+        self.planner.deadline = None if remaining is None else t0 + max(remaining, 0.0)
+        try:
+            return fn(*args)
+        except _Abort as exc:
+            return exc
+        except PlanningTimeout as exc:
+            return _Abort(f"planning took longer than the {budget:.1f} s budget (while {exc})", "planning time")
+        finally:
+            self.planner.deadline = None
+            out.planning_wall_s += time.monotonic() - t0
+
+    # --- planning (runs in the planning world only) ---------------------------------------------------------------
+    def _load_world(self, state, cmap):
+        self.world.sync(state)
+        key = hashlib.blake2b(np.ascontiguousarray(cmap).tobytes(), digest_size=16).hexdigest()
+        self.world.set_map(cmap, key=key)
+        if key != self._heights_key:
+            self._map_points, self._heights, self._heights_key = cmap, G.HeightMap(cmap), key
+
+    def _perceive(self, seen, pick, grasp_yaw):
+        frame, target = seen
+        table_z = G.estimate_table_z(frame, pick, default=None)
+        if table_z is None:
+            raise _Abort(f"no table seen under the pick position ({pick[0]:.3f}, {pick[1]:.3f}, {pick[2]:.3f})",
+                         "not perceived")
+        est = G.estimate_object(frame, pick, table_z=table_z, target=target)
+        if not est.found:
+            raise _Abort(f"nothing seen at the pick position ({pick[0]:.3f}, {pick[1]:.3f}, {pick[2]:.3f})",
+                         "not perceived")
+        grasps = G.grasp_candidates(est, grasp_yaw)
+        if not grasps:
+            raise _Abort(f"the object at the pick position is {min(est.width, est.length):.3f} m across its "
+                         f"narrow side: too wide for the gripper", "unreachable")
+        return _Perceived(table_z, est, self._table_obstacles(frame, table_z, est), grasps)
+
+    def _plan_pick(self, arm, pick, place, frame, state, cmap, grasp_yaw, attempt, perceived, unfold):
+        """(perceived, _Plan) for grasp candidate `attempt`, or raises _Abort. The first call (unfold None) starts
+        from the rest pose; a retry (the first plan's unfold) from where the arm is (above the object, the base
+        turned as planned)."""
+        if perceived is None:
+            perceived = self._perceive(frame, pick, grasp_yaw)
+        self._load_world(state, _solid_to_table(_without_target(cmap, perceived), perceived.table_z))
+        box = estimate_dropbox(cmap, place)
+        if box is None:
+            raise _Abort(f"no dropbox seen at the place position ({place[0]:.3f}, {place[1]:.3f}, {place[2]:.3f}) "
+                         "in the collision map", "unreachable")
+        if not self._box_reachable(arm, box):
+            raise _Abort(f"the dropbox at ({place[0]:.3f}, {place[1]:.3f}) is out of reach of the {arm} arm",
+                         "unreachable")
+        failures = []
+        for grasp in perceived.grasps[attempt:]:
+            self.planner.check_deadline("choosing a grasp")
+            try:
+                return perceived, self._plan_motion(arm, grasp, perceived, box, state, unfold)
+            except _Abort as exc:
+                failures.append(exc)
+                if unfold is not None:
+                    break
+        worst = min(failures, key=lambda e: ["unreachable", "no path"].index(e.failure)
+                    if e.failure in ("unreachable", "no path") else 2)
+        raise worst
+
+    def _plan_motion(self, arm, plan, perceived, box, state, unfold=None):
+        """Every joint path of the pick, planned before anything moves; raises _Abort when there is none. With
+        `unfold` (a retry), from the arm's configuration in `state` at the base yaw there."""
+        obstacles = self.world.obstacles
+        cloud = perceived.obstacles
+        table_z = perceived.table_z
+        gx, gy, gz = plan.position
+        hang = gz - table_z                              # the held object's bottom is this far below the tool
+        length = max(perceived.estimate.length, 0.03)
+        heights = CARRY_HEIGHTS                          # over the table; the carry rises to the box's
+        retry = unfold is not None
+        if retry:
+            ready = [state[n] for n in self.robot.arm_joint_names(arm)]
+            yaws = [float(state.get("world_joint", 0.0))]
+        else:
+            unfold = self._unfold_for(arm)
+            if unfold is None:
+                raise _Abort(f"the {arm} arm has no collision-free way out of its rest pose in the collision map",
+                             "no path")
+            ready = list(unfold.ready)
+            with self.planner.at_yaw(0.0):            # turn towards the object's side of the shoulder first
+                sign = 1.0 if gy > self._shoulder_xy(arm)[1] else -1.0
+            yaws = [sign * y for y in BASE_YAWS] + [-sign * y for y in BASE_YAWS[1:]]
+        reach_failures = []
+        for yaw in yaws:
+            self.planner.check_deadline("reaching for the object")
+            with self.planner.at_yaw(yaw):
+                if not self._within_reach(arm, (gx, gy, gz)):
+                    reach_failures.append(yaw)
+                    continue
+                candidates = self._grasp_configurations(arm, plan, ready, heights, cloud)
+            if not candidates:
+                reach_failures.append(yaw)
+                continue
+            if not retry and yaw and not self.planner.turn_clear(arm, ready, 0.0, yaw, obstacles):
+                continue
+            result = self._plan_from(arm, plan, perceived, box, yaw, ready, candidates, hang, length, unfold, retry)
+            if result is not None:
+                return result
+        if len(reach_failures) == len(yaws):
+            raise _Abort(f"pick position ({gx:.3f}, {gy:.3f}, {gz:.3f}) is out of reach of the {arm} arm, even with "
+                         f"the base turned by up to {max(BASE_YAWS):.1f} rad (no inverse-kinematics solution with "
+                         "the gripper down)", "unreachable")
+        raise _Abort(f"no collision-free motion for the {arm} arm to ({gx:.3f}, {gy:.3f}) and on to the dropbox",
+                     "no path")
+
+    def _box_reachable(self, arm, box):
+        """Some slot of the box reachable with the gripper down, the robot standing (a cheap reach test first)."""
+        key = (arm, _box_key(box), round(box.rim_z, 2))
+        if key not in self._box_reach:
+            ok = False
+            with self.planner.at_yaw(0.0):
+                for torso, offset, z in itertools.product((0.0, MAX_TORSO_LIFT_M), (0.0, *SLOT_RANGE), (0.9, 1.0)):
+                    x, y = box.point_at(offset)
+                    with self.planner.at_torso(torso):
+                        if not self._within_reach(arm, (x, y, z + torso)):
+                            continue
+                        if self.planner.ik_from(arm, list(REST[arm]), (x, y, z + torso), G.GRIPPER_DOWN,
+                                                random_seeds=30) is not None:
+                            ok = True
+                            break
+            self._box_reach[key] = ok
+        return self._box_reach[key]
+
+    def _unfold_for(self, arm):
+        """The way out of the rest pose: the last one found if the new map still allows it, else a new search."""
+        with self.planner.at_yaw(0.0), self.planner.at_torso(0.0):
+            known = self._unfolds.get(arm)
+            if known is not None and self.planner.unfold_clear(arm, known, list(REST[arm]), self.world.obstacles):
+                return known
+            self._unfolds[arm] = self.planner.unfold(arm, list(REST[arm]), self.world.obstacles)
+            return self._unfolds[arm]
+
+    def _shoulder_xy(self, arm):
+        return self.planner.robot.link_pose(f"{arm}_shoulder_pan_link").position[:2]
+
+    def _within_reach(self, arm, tool):
+        """Cheap test before any IK: the wrist (0.18 above a downward tool) within the arm's length of the
+        shoulder."""
+        shoulder = np.asarray(self.planner.robot.link_pose(f"{arm}_shoulder_pan_link").position)
+        wrist = np.asarray(tool) + (0.0, 0.0, 0.18)
+        return float(np.linalg.norm(wrist - shoulder)) < 0.1 + 0.4 + 0.321 + 0.02
+
+    def _grasp_configurations(self, arm, plan, ready, heights, cloud):
+        """The ways down to the grasp, per wrist flip and IK seed: IK at the grasp, then straight up through the
+        approach point to as high as the arm reaches (up to the highest carry height). Each is (cloud hits, cost,
+        flip, carry height, q_above, down [above .. pre], final [pre .. grasp]), ranked by how many of its
+        configurations come close to a neighbour the camera sees, then by how far from the ready pose."""
+        gx, gy, gz = plan.position
+        pre = (gx, gy, gz + APPROACH_ABOVE_M)
+        lowest = gz + APPROACH_ABOVE_M + 0.01
+        top = max(max(heights), lowest)
+        candidates = []
+        seeds = [ready] + [[v + (d if k == 2 else 0.0) for k, v in enumerate(ready)] for d in (0.8, -0.8)]
+        # the way down must keep the arm behind the gripper (upper arm to wrist) clear of the map: the gripper
+        # itself comes close to the target and its neighbours by design (plan_grasp checked its fingers)
+        arm_only = {self.planner.robot.links[f"{arm}_{n}"] for n in DESCENT_CHECKED_LINKS}
+        up = interpolate_poses(plan.position, pre, 0.02) + interpolate_poses(pre, (gx, gy, top), 0.03)[1:]
+        n_final = len(interpolate_poses(plan.position, pre, 0.02))
+        for flip in (0.0, math.pi):                      # flip: the wrist turned half a turn
+            orn = G.closing_yaw_orientation(plan.yaw + flip)
+            for seed in seeds:
+                self.planner.check_deadline("reaching for the object")
+                q_grasp = self.planner.ik_from(arm, seed, plan.position, orn)
+                if q_grasp is None:
+                    if seed is ready:
+                        break                            # the grasp pose itself is out of reach this way
+                    continue
+                # small joint steps only: the arm moves straight in joint space between these configurations
+                chain = self.planner.ik_chain(arm, q_grasp, [(w, orn) for w in up[1:]], partial=True,
+                                              seed_is_on_path=True, max_joint_step=0.25)
+                qs = [q_grasp] + chain
+                if len(qs) < len(up) and up[len(qs) - 1][2] < lowest:
+                    continue                             # cannot rise high enough above the object
+                final, down = qs[:n_final][::-1], qs[n_final - 1:][::-1]
+                if not self.planner.path_clear(arm, qs, self.world.obstacles, margin_m=0.0, links=arm_only)[0]:
+                    self._why["descent hits map"] += 1
+                    continue
+                hits = self.planner.cloud_hits(arm, qs, cloud)
+                cost = float(np.sum(np.abs(np.subtract(down[0], ready))))
+                candidates.append((hits, cost, flip, up[len(qs) - 1][2], down[0], down, final))
+                break
+            if candidates and candidates[-1][0] == 0:
+                break                                        # a clean one: good enough
+        candidates.sort(key=lambda c: c[:2])
+        return candidates
+
+    def _plan_from(self, arm, plan, perceived, box, yaw, ready, candidates, hang, length, unfold, retry):
+        obstacles = self.world.obstacles
+        cloud = perceived.obstacles
+        for _, _, flip, _, q_above, down, final in candidates[:3]:
+            self.planner.check_deadline("planning the approach")
+            with self.planner.at_yaw(yaw):
+                approach = self.planner.plan_path(arm, ready, q_above, obstacles, cloud, max_iterations=300)
+                if approach is None:
+                    continue
+                lift = [final[-1]] + final[::-1][1:] + down[::-1][1:]
+                above = self.planner.tool_positions(arm, [q_above])[0]
+                if yaw:                                  # draw the object in before the base turns back with it
+                    drawn = self._draw_in(arm, q_above, above, plan.yaw + flip, hang, length)
+                    if drawn is None:
+                        self._why["drawing in"] += 1
+                        continue
+                    lift, q_above, above = lift + drawn[1:], drawn[-1], self.planner.tool_positions(arm,
+                                                                                                   [drawn[-1]])[0]
+            if yaw and not self._turn_back_clear(arm, q_above, above, yaw, hang, length):
+                continue
+            turned = _rotate_xy(above, -yaw)                 # where the tool is once the base is back at 0
+            with self.planner.at_yaw(0.0):
+                carry = self._plan_carry(arm, q_above, turned, plan.yaw + flip - yaw, box, hang, length,
+                                         perceived.estimate.height, unfold)
+            if carry is None:
+                continue
+            over_box, lower, slot, torso, home = carry
+            return _Plan(plan, yaw, unfold, approach + down[1:], [down[-1]] + final[1:], lift, over_box, lower, home,
+                         slot, _box_key(box), torso)
+        return None
+
+    def _draw_in(self, arm, q_above, above, yaw, hang, length, radius_m=DRAW_IN_RADIUS_M):
+        """Joint path from above the object towards the robot's axis (same height, same gripper yaw) until
+        radius_m from it, clear of the map, the held object sweeping nothing: what a turned pick does before the
+        base turns back, so the carry starts within easy reach. [q_above] when already that close; None if no way."""
+        r = float(np.hypot(above[0], above[1]))
+        if r <= radius_m:
+            return [q_above]
+        end = (above[0] * radius_m / r, above[1] * radius_m / r, above[2])
+        path = interpolate_poses(above, end, 0.04)
+        if self._heights.sweep_top(np.asarray(path)[:, :2], 0.5 * length) > above[2] - hang - CARRY_CLEARANCE_M:
+            return None
+        orn = G.closing_yaw_orientation(yaw)
+        chain = self.planner.ik_chain(arm, q_above, [(w, orn) for w in path[1:]], max_joint_step=0.4,
+                                      seed_is_on_path=True)
+        if chain is None or not self.planner.path_clear(arm, [q_above] + chain, self.world.obstacles,
+                                                        margin_m=0.005)[0]:
+            return None
+        return [q_above] + chain
+
+    @staticmethod
+    def _torso_for(carry_z):
+        """The torso lift that brings a carry at tool height carry_z within comfortable reach (0 for most), in cm
+        steps; None when even the highest lift does not."""
+        need = math.ceil(max(carry_z - COMFORTABLE_OVER_BOX_Z, 0.0) * 100) / 100
+        return need if need <= MAX_TORSO_LIFT_M + 1e-9 else None
+
+    def _torso_clear(self, arm, q, height_m, step_m=0.02):
+        """The whole robot (the arm at q, at yaw 0) clear of the map while the torso rises to height_m."""
+        saved = self.planner._save(arm)
+        try:
+            self.planner._set(arm, q)
+            with self.planner.at_yaw(0.0):
+                for h in np.linspace(0.0, height_m, max(2, int(math.ceil(height_m / step_m)) + 1)):
+                    with self.planner.at_torso(h):
+                        if self.world.robot_hits(margin_m=0.0) is not None:
+                            return False
+            return True
+        finally:
+            self.planner._restore(arm, saved)
+
+    def _turn_back_clear(self, arm, q, tool, yaw, hang, length):
+        """The robot turning back from `yaw` to 0 holding the object at q: the arm clear of the map, the object's
+        arc clear of what is on the table and in the map."""
+        if not self.planner.turn_clear(arm, q, yaw, 0.0, self.world.obstacles):
+            return False
+        arc = [_rotate_xy(tool, -a) for a in np.linspace(0.0, yaw, max(2, int(abs(yaw) / 0.05)))]
+        hits = G.held_object_hits(arc, hang, 0.5 * length, self._map_points)
+        return hits <= MAP_HIT_TOLERANCE
+
+    def _route_shapes(self, arm, start_xy, end_xy):
+        """x-y paths from above the object to over the dropbox round the shoulder (polar_route): straight, drawn in
+        towards the shoulder first, or bulging out or in to pass round things; with their lengths."""
+        shoulder = self._shoulder_xy(arm)
+        c = np.asarray(shoulder, dtype=np.float64)
+        a = (float(start_xy[0]), float(start_xy[1]), 0.0)
+        b = (float(end_xy[0]), float(end_xy[1]), 0.0)
+        shapes = []
+        for reach, bump in ((None, 0.0), (0.55, 0.0), (0.45, 0.0), (0.55, 0.12), (0.45, -0.08), (None, 0.12)):
+            route = [a]
+            r0 = float(np.hypot(*(np.asarray(a[:2]) - c)))
+            if reach is not None:
+                if r0 <= reach:
+                    continue
+                inner = c + (np.asarray(a[:2]) - c) * (reach / r0)     # first draw the object in
+                route = interpolate_poses(a, (inner[0], inner[1], 0.0), 0.05)
+            route = route[:-1] + polar_route(shoulder, route[-1], b, bump)
+            xy = np.asarray(route)[:, :2]
+            shapes.append((xy, float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))))
+        return shapes
+
+    def _plan_carry(self, arm, q_start, above, yaw, box, hang, length, height, unfold, budget=8):
+        """From above the object (base at yaw 0, torso down) to a free slot of the dropbox and down into it, and
+        back to the ready pose: (carry, lower, (slot offset, half length, height), torso lift, home), or None.
+
+        Carry routes are ranked by the height the held object must be carried at to pass over everything the map
+        shows along them (and the rim) with CARRY_CLEARANCE_M to spare, then by length: straight up to that height,
+        then round at it, the torso lifted when that is out of the arm's comfortable reach. The object goes down
+        into the box to just above what is under it (a short drop cannot bounce out), or, when the arm would meet a
+        wall there, less far."""
+        key = _box_key(box)
+        yaw_box = G.wrap_half_turn(box.long_yaw + math.pi / 2)  # fingers closing across the box
+        radius = 0.5 * length
+        options = []
+        slots = drop_slots(self._placed[key], length / 2, SLOT_RANGE, box.inner_half_long())[:6]
+        for rank, (offset, under_top) in enumerate(slots):
+            drop = box.point_at(offset)
+            for xy, route_length in self._route_shapes(arm, above[:2], drop):
+                top = self._heights.sweep_top(xy[:-1], radius)
+                carry_z = max(above[2], box.rim_z + CARRY_CLEARANCE_M + hang, top + CARRY_CLEARANCE_M + hang)
+                options.append((rank, round(carry_z, 2), route_length, offset, under_top, xy, carry_z))
+        options.sort(key=lambda o: o[:3])                # the best slot first, then the lowest carry, the shortest
+        options = [o[3:] for o in options]
+        tries, torso_ok, reach = 0, {0.0: True}, {}
+        for offset, under_top, xy, carry_z in options:
+            self.planner.check_deadline("planning the carry to the dropbox")
+            torso = self._torso_for(carry_z)
+            if torso is None:
+                self._why["carry too high"] += 1
+                continue
+            if torso not in torso_ok:
+                torso_ok[torso] = self._torso_clear(arm, q_start, torso) and self._torso_clear(arm, unfold.ready,
+                                                                                               torso)
+            if not torso_ok[torso]:
+                self._why["torso lift"] += 1
+                continue
+            start = (above[0], above[1], above[2] + torso)
+            path = interpolate_poses(start, (start[0], start[1], carry_z), 0.05) + [
+                (float(x), float(y), carry_z) for x, y in xy[1:]]
+            over = path[-1]
+            low = box.inner_floor_z + under_top + RELEASE_GAP_M + hang
+            high = box.rim_z + RELEASE_ABOVE_RIM_M + hang
+            releases = sorted({min(z, carry_z) for z in np.append(np.arange(low, high, 0.05), high)})
+            with self.planner.at_torso(torso):
+                for drop_yaw in (yaw_box, yaw_box + math.pi, yaw):
+                    turn = math.remainder(drop_yaw - yaw, 2 * math.pi)
+                    poses = [(w, G.closing_yaw_orientation(yaw + turn * i / max(len(path) - 1, 1)))
+                             for i, w in enumerate(path)]
+                    end = (round(offset, 2), round(carry_z, 2), round(drop_yaw % math.pi, 2), torso)
+                    if end not in reach:                 # cheap first: can the arm be over the box at all?
+                        reach[end] = self.planner.ik_from(arm, q_start, over, poses[-1][1], random_seeds=20)
+                    if reach[end] is None:
+                        self._why["over the box out of reach"] += 1
+                        continue
+                    tries += 1
+                    if tries > budget:
+                        return None
+                    chain = self.planner.ik_chain(arm, q_start, poses, max_joint_step=0.5)
+                    if chain is not None and not self.planner.path_clear(arm, chain, self.world.obstacles,
+                                                                         margin_m=0.005)[0]:
+                        self._why["carry hits map"] += 1
+                        chain = None
+                    if chain is None:                    # the straight-in-joint-space way, checked as it goes
+                        chain = self._joint_carry(arm, q_start, reach[end], hang, radius)
+                    if chain is None:
+                        self._why["carry ik"] += 1
+                        continue
+                    lowered = None
+                    for release_z in releases:
+                        down = self.planner.ik_chain(arm, chain[-1], [(w, poses[-1][1]) for w in interpolate_poses(
+                            over, (over[0], over[1], release_z), 0.03)], seed_is_on_path=True)
+                        if down is not None and self.planner.path_clear(arm, down, self.world.obstacles,
+                                                                        margin_m=0.005)[0]:
+                            lowered = down
+                            break
+                    if lowered is None:                  # let go where the carry ended, over the rim
+                        self._why["lowering"] += 1
+                        lowered = [chain[-1]]
+                    home = self.planner.plan_path(arm, lowered[0], list(unfold.ready), self.world.obstacles,
+                                                  max_iterations=300)
+                    if home is None:
+                        self._why["home"] += 1
+                        continue
+                    # what it leaves in the box: its footprint there and the top of it (on whatever was under it)
+                    return chain, lowered, (offset, length / 2, under_top + height), torso, home
+        return None
+
+    def _joint_carry(self, arm, q_start, q_over, hang, radius, max_tilt_rad=0.5, step_rad=0.05):
+        """A joint path from q_start to q_over (straight, else RRT round the map's obstacles) along which the
+        gripper stays within max_tilt_rad of pointing down and the held object passes over everything the map
+        shows with CARRY_CLEARANCE_M to spare; its configurations every step_rad, or None."""
+        path = self.planner.plan_path(arm, q_start, q_over, self.world.obstacles, margin_m=0.005, max_iterations=150)
+        if path is None:
+            return None
+        qs = [np.asarray(path[0], dtype=np.float64)]
+        for a, b in zip(path[:-1], path[1:]):
+            a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+            n = max(1, int(math.ceil(np.max(np.abs(b - a)) / step_rad)))
+            qs.extend(a + (b - a) * (k / n) for k in range(1, n + 1))
+        qs = [q.tolist() for q in qs]
+        for (x, y, z), orn in self.planner.tool_poses(arm, qs):
+            approach = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)[:, 0]
+            if math.acos(max(-1.0, min(1.0, -approach[2]))) > max_tilt_rad:
+                return None
+            if self._heights.sweep_top([(x, y)], radius) > z - hang - CARRY_CLEARANCE_M:
+                return None
+        return qs
+
+    def _table_obstacles(self, cloud, table_z, est):
+        """Perceived points of everything on the table but the object to pick (dense cells only)."""
+        pts = cloud[(cloud[:, 2] > table_z + 0.01) & (cloud[:, 2] < table_z + 0.6)
+                    & (np.hypot(cloud[:, 0] - est.centre[0], cloud[:, 1] - est.centre[1]) < 0.6)]
+        pts = G.dense_points(pts)
+        r = 0.5 * math.hypot(est.width, est.length) + 0.01
+        pts = pts[np.hypot(pts[:, 0] - est.centre[0], pts[:, 1] - est.centre[1]) > r]
+        self._scene_obstacles = thin(pts, 0.01)
+        return self._scene_obstacles
+
+    # --- execution (the simulator) ------------------------------------------------------------------------------
+    def _follow(self, arm, qs, speed, monitor=None, free=False):
+        tool = self.planner.tool_positions(arm, qs) if speed else None
+        return (yield from self.mover.follow(arm, qs, cartesian_speed=speed, tool_path=tool, monitor=monitor,
+                                             speed_fraction=self.free_speed_fraction if free else None))
+
+    def _leave_rest(self, arm, unfold):
+        yaw0 = self.robot.world_yaw()
+        yield from self.mover.turn(yaw0 + unfold.turn)
+        yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm), list(unfold.exit)]
+                                     + [list(q) for q in unfold.path[1:]], speed_fraction=self.free_speed_fraction)
+        yield from self.mover.turn(yaw0)
+
+    def _run(self, out, arm, pick, place, perceived, plan, state):
+        t = self.sim.sim_time_s
+        yield from self._leave_rest(arm, plan.unfold)
+        if plan.base_yaw:
+            yield from self.mover.turn(plan.base_yaw)
+        out.base_yaw = plan.base_yaw
+        attempt = 0
+        while True:
+            out.grasp, out.attempts = plan.grasp, attempt + 1
+            self.robot.command_gripper(arm, plan.grasp.opening)
+            yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + plan.approach[1:], self.descend_speed,
+                                    free=True)
+            yield from self._follow(arm, plan.descend, self.approach_speed, free=True)
+            out.phases["reach"] = out.phases.get("reach", 0.0) + self.sim.sim_time_s - t
+            t = self.sim.sim_time_s
+            opening = yield from self.mover.gripper(arm, 0.0, max_s=1.0)
+            out.phases["close"] = out.phases.get("close", 0.0) + self.sim.sim_time_s - t
+            if self._holding(arm, opening):
+                break
+            why = ("the fingers closed fully" if opening < HOLD_MIN_OPENING_M else "no contact on both fingers")
+            yield from self.mover.gripper(arm, plan.grasp.opening, max_s=0.5)
+            yield from self._follow(arm, plan.lift, self.lift_speed)
+            attempt += 1
+            if attempt >= min(MAX_GRASP_ATTEMPTS, len(perceived.grasps)):
+                raise _Abort(f"nothing grasped at the pick position ({why}; {attempt} grasps tried)", "grasp")
+            self.log.info("%s arm: nothing grasped (%s); trying grasp %d of %d", arm, why, attempt + 1,
+                          len(perceived.grasps))
+            retry = yield PlanCall(self._timed, out, self._plan_pick, arm, pick, place, None,
+                                   self.robot.joint_positions(), self._map_points, None, attempt, perceived,
+                                   plan.unfold)
+            if isinstance(retry, _Abort):
+                raise _Abort(f"nothing grasped at the pick position ({why}), and no other grasp: {retry}", "grasp")
+            _, plan = retry
+            t = self.sim.sim_time_s
+        out.grasped = True
+        held = self._held_body(arm)                       # evaluation: which body it is
+        out.placed_body = held
+        out.picked_name = self.sim.body_names().get(held) if held is not None else None
+
+        t = self.sim.sim_time_s
+        if plan.torso and not plan.base_yaw:             # the torso rises as the arm lifts the object straight up
+            self.robot.command_torso(plan.torso)
+        lost = yield from self._follow(arm, plan.lift, self.lift_speed, monitor=self._grip_monitor(arm))
+        if not lost and plan.base_yaw:
+            lost = yield from self._turn_holding(arm, 0.0)
+        if not lost and plan.torso:
+            lost = yield from self._torso_holding(arm, plan.torso)
+        if not lost:
+            lost = yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + plan.carry[1:], self.carry_speed,
+                                           monitor=self._grip_monitor(arm))
+        out.phases["carry"] = self.sim.sim_time_s - t
+        if lost:
+            out.dropped = True
+            raise _Abort(f"dropped the object while carrying it ({lost})", "dropped")
+        t = self.sim.sim_time_s
+        yield from self._follow(arm, plan.lower, self.release_speed)
+        up = plan.lower[::-1]
+        k = 0
+        while True:
+            opened = yield from self.mover.gripper(arm, G.FINGER_TRAVEL * 2, max_s=0.6)
+            if opened >= 0.9 * G.FINGER_TRAVEL * 2 or k >= len(up) - 1:
+                break
+            # a finger met something (an item already in the box, the object turned in the grip): close again,
+            # a little higher, and open again
+            self.log.info("%s arm: the fingers did not open (%.3f m); releasing a little higher", arm, opened)
+            yield from self.mover.gripper(arm, 0.0, max_s=0.3)
+            nxt = min(k + 2, len(up) - 1)
+            yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + up[k + 1:nxt + 1], self.release_speed)
+            k = nxt
+        yield from self.mover.wait(0.2)
+        yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + up[k + 1:], self.release_speed, free=True)
+        out.phases["release"] = self.sim.sim_time_s - t
+        self._placed[plan.box_key].append(plan.slot)
+        out.message = "placed"
+        t = self.sim.sim_time_s
+        yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm)] + plan.home[1:],
+                                     speed_fraction=self.free_speed_fraction)
+        if plan.torso:
+            yield from self.mover.lift_torso(0.0)
+        yield from self._fold(arm, plan.unfold)
+        out.phases["home"] = self.sim.sim_time_s - t
+
+    def _torso_holding(self, arm, height_m):
+        monitor = self._grip_monitor(arm)
+        self.robot.command_torso(height_m)
+        waited = 0.0
+        while waited < 6.0 and abs(self.robot.torso_height() - height_m) > 0.003:
+            yield from self.mover.wait(self.mover.CONTROL_DT)
+            waited += self.mover.CONTROL_DT
+            why = monitor()
+            if why:
+                return why
+        return None
+
+    def _turn_holding(self, arm, yaw):
+        monitor = self._grip_monitor(arm)
+        self.robot.command_world_yaw(yaw, max_velocity=0.6)
+        waited = 0.0
+        while waited < 4.0 and abs(self.robot.world_yaw() - yaw) > 0.005:
+            yield from self.mover.wait(self.mover.CONTROL_DT)
+            waited += self.mover.CONTROL_DT
+            why = monitor()
+            if why:
+                return why
+        return None
+
+    def _fold(self, arm, unfold):
+        """From the ready pose back to rest the way the arm left it (turn, exit, rest, turn back)."""
+        yaw0 = 0.0
+        yield from self.mover.turn(yaw0 + unfold.turn)
+        yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm)] + [list(q) for q in unfold.path[-2::-1]]
+                                     + [list(REST[arm])], speed_fraction=self.free_speed_fraction)
+        yield from self.mover.turn(yaw0)
+        self.robot.command_gripper(arm, 0.0)
+
+    def _go_home(self, arm, out):
+        """After a failure: open, back up above whatever the arm was at, to the ready pose, and fold to rest."""
+        t = self.sim.sim_time_s
+        rest = list(REST[arm])
+        here = self.robot.arm_joint_values(arm)
+        if max(abs(a - b) for a, b in zip(here, rest)) > 0.02 or abs(self.robot.world_yaw()) > 0.01:
+            path = yield PlanCall(self._plan_home, arm, self.robot.joint_positions(), self._map_points)
+            if path is None:
+                self.log.warning("%s arm: no planned way home; going straight back", arm)
+                path = ("straight", None)
+            kind, data = path
+            if kind == "fold":
+                unfold, to_ready = data
+                if abs(self.robot.world_yaw()) > 0.005:
+                    yield from self._turn_holding(arm, 0.0)
+                yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm)] + to_ready[1:],
+                                             speed_fraction=self.free_speed_fraction)
+                if self.robot.torso_height() > 0.003:
+                    yield from self.mover.lift_torso(0.0)
+                yield from self._fold(arm, unfold)
+            else:
+                yield from self.mover.turn(0.0)
+                yield from self.mover.lift_torso(0.0)
+                yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm), rest],
+                                             speed_fraction=self.free_speed_fraction)
+        self.robot.command_gripper(arm, 0.0)
+        yield from self.mover.gripper(arm, 0.0, max_s=0.5)
+        out.phases["home"] = out.phases.get("home", 0.0) + self.sim.sim_time_s - t
+
+    def _plan_home(self, arm, state, cmap):
+        """("fold", (unfold, path to its ready pose at yaw 0)) or None; never fails for lack of time."""
+        self._load_world(state, cmap)
+        here = [state[n] for n in self.robot.arm_joint_names(arm)]
+        with self.planner.at_yaw(0.0):
+            saved = self.planner._save(arm)
+            self.planner._set(arm, REST[arm])
+            try:
+                unfold = self._unfold_for(arm)
+            finally:
+                self.planner._restore(arm, saved)
+            if unfold is None:
+                return None
+            path = self.planner.plan_path(arm, here, list(unfold.ready), self.world.obstacles, max_iterations=400)
+        return ("fold", (unfold, path or [here, list(unfold.ready)]))
+
+    def _settle(self, max_time_s):
+        waited = 0.0
+        while waited < max_time_s:
+            yield from self.mover.wait(0.05)
+            waited += 0.05
+            if waited >= 0.3 and self._at_rest():
+                break
+
+    def _at_rest(self):
+        for name in self.sim.object_names():
+            body = self.sim._body_models[name][0]
+            lin, ang = p.getBaseVelocity(body, physicsClientId=self.sim.client)
+            if np.linalg.norm(lin) > 2e-3 or np.linalg.norm(ang) > 2e-2:
+                return False
+        return True
+
+    # --- the gripper's senses --------------------------------------------------------------------------------------
+    def _finger_bodies(self, arm, finger):
+        link = self.robot.links[f"{arm}_gripper_{finger}_finger_link"]
+        return {c[2] for c in p.getContactPoints(bodyA=self.robot.body, linkIndexA=link,
+                                                 physicsClientId=self.sim.client) if c[2] != self.robot.body}
+
+    def _holding(self, arm, opening=None):
+        """The fingers stopped apart and both touch something (encoders and finger pads; no body identity)."""
+        opening = self.robot.gripper_opening(arm) if opening is None else opening
+        return opening >= HOLD_MIN_OPENING_M and bool(self._finger_bodies(arm, "l")) \
+            and bool(self._finger_bodies(arm, "r"))
+
+    def _grip_monitor(self, arm):
+        def lost():
+            if self.robot.gripper_opening(arm) < HOLD_MIN_OPENING_M:
+                return "the fingers closed: it slipped out"
+            if not (self._finger_bodies(arm, "l") or self._finger_bodies(arm, "r")):
+                return "the fingers touch nothing"
+            return None
+        return lost
+
+    def _held_body(self, arm):
+        """Evaluation: the dynamic body both fingers touch (simulator state), else None."""
+        both = self._finger_bodies(arm, "l") & self._finger_bodies(arm, "r")
+        dynamic = [b for b in both if p.getDynamicsInfo(b, -1, physicsClientId=self.sim.client)[0] > 0]
+        return dynamic[0] if dynamic else None
+
+    # --- evaluation (simulator state) ----------------------------------------------------------------------------
     def dropbox_at(self, position):
-        """(name, aabb_min, aabb_max) of the dropbox fixture under `position` (nearest in x-y), or None."""
-        boxes = [s for s in self._fixtures().values() if s.model == "dropbox"]
+        """(name, aabb_min, aabb_max) of the dropbox fixture nearest `position` in x-y (simulator truth), or None."""
+        objects = set(self.sim.object_names())
+        boxes = [s for n, s in self.sim.object_states().items() if n not in objects and s.model == "dropbox"]
         if not boxes:
             return None
         best = min(boxes, key=lambda s: math.hypot((s.aabb_min[0] + s.aabb_max[0]) / 2 - position[0],
                                                    (s.aabb_min[1] + s.aabb_max[1]) / 2 - position[1]))
         return best.name, np.asarray(best.aabb_min), np.asarray(best.aabb_max)
 
-    # --- the routine ------------------------------------------------------------------------------------------
-    def execute(self, object_name, arm, pick_position, place_position, grasp_yaw=None) -> PickPlaceOutcome:
-        start = self.sim.sim_time_s
-        out = PickPlaceOutcome(False, "", 0.0, object_name=str(object_name), arm=str(arm))
-        if arm not in SIDES:
-            out.message = f"arm must be one of {SIDES}, got {arm!r}"
-            return out
-        box = self.dropbox_at(place_position)
-        if box is None:
-            out.message = "no dropbox in the world"
-            return out
-        before = self.sim.object_states()
-        try:
-            self._run(out, arm, np.asarray(pick_position, dtype=np.float64), np.asarray(place_position, float),
-                      grasp_yaw, box)
-        except _Abort as exc:
-            out.message = str(exc)
-            self._go_home(arm, out)
-        self.sim.settle(max_time_s=2.0)
-        self._evaluate(out, before, box)
-        out.sim_time_s = self.sim.sim_time_s - start
-        self.log.info("pick %s (%s arm): %s in %.1f s sim", object_name, arm, out.message, out.sim_time_s)
-        return out
-
-    def _run(self, out, arm, pick, place, grasp_yaw, box):
-        frame = self.sim.capture()
-        cloud = frame.points[:, :3].astype(np.float64)
-        table_z = G.estimate_table_z(cloud, pick, default=float(pick[2]) - 0.05)
-        est = G.estimate_object(cloud, pick, table_z=table_z)
-        table = self._fixtures().get("table")
-        self._scene_obstacles = self._table_obstacles(cloud, table_z, table, est)
-        if est.found:
-            plan = G.plan_grasp(est, grasp_yaw)
-            if plan is None:
-                raise _Abort(f"the object at the pick position is {min(est.width, est.length):.3f} m across its "
-                             f"narrow side: too wide for the gripper")
-        else:
-            plan = G.blind_grasp(pick, table_z, grasp_yaw)
-        out.grasp = plan
-        length = est.length if est.found else 0.05
-        motion = self._plan_motion(arm, plan, table_z, box, length)
-        unfold = motion["unfold"]
-
-        t = self.sim.sim_time_s
-        self._leave_rest(arm, unfold)
-        self.robot.command_gripper(arm, plan.opening)
-        self._follow(arm, motion["approach"], self.descend_speed, free=True)
-        self._follow(arm, motion["descend"], self.approach_speed, free=True)
-        out.phases["reach"] = self.sim.sim_time_s - t
-
-        t = self.sim.sim_time_s
-        opening = self.mover.gripper(arm, 0.0, max_s=1.0)
-        held = self._held_body(arm)
-        out.phases["close"] = self.sim.sim_time_s - t
-        if held is None or opening < 0.003:
-            self.mover.gripper(arm, plan.opening, max_s=0.5)
-            self._follow(arm, motion["descend"][::-1], self.lift_speed)
-            self._follow(arm, [motion["descend"][0], motion["approach"][-1]], self.lift_speed)
-            raise _Abort("nothing grasped at the pick position (the fingers closed fully)"
-                         if opening < 0.003 else "nothing grasped at the pick position (no contact on both fingers)")
-        out.grasped, out.placed_body = True, held
-        out.picked_name = self.sim.body_names().get(held)
-
-        t = self.sim.sim_time_s
-        lost = self._follow(arm, motion["lift"] + motion["carry"][1:], self.carry_speed,
-                            monitor=lambda: None if self._holding(arm, held) else "lost the object")
-        out.phases["carry"] = self.sim.sim_time_s - t
-        if lost:
-            out.dropped = True
-            raise _Abort(f"dropped the object while carrying it ({lost})")
-        t = self.sim.sim_time_s
-        self._follow(arm, motion["lower"], self.release_speed)
-        self.mover.gripper(arm, G.FINGER_TRAVEL * 2, max_s=0.6)
-        self.sim.step(0.2)
-        self._follow(arm, motion["lower"][::-1], self.release_speed, free=True)
-        out.phases["release"] = self.sim.sim_time_s - t
-        self._placed[box[0]].append(motion["slot"])
-        out.message = "placed"
-        self._go_home(arm, out, motion["home"])
-
-    def _carry_routes(self, arm, above, over, hang, length):
-        """Tool paths from above the object to over the dropbox, round the shoulder (polar_route), straight or
-        bulging out or in to pass round things, ranked by how many perceived points the held object would sweep
-        through (a few stray ones count as none), then by length."""
-        radius = 0.5 * length
-        shoulder = self.robot.link_pose(f"{arm}_shoulder_pan_link").position[:2]
-        ranked = []
-        c = np.asarray(shoulder, dtype=np.float64)
-        for reach, bump in ((None, 0.0), (0.55, 0.0), (0.45, 0.0), (0.55, 0.12), (0.45, -0.08), (None, 0.12)):
-            route = [tuple(above)]
-            r0 = float(np.hypot(*(np.asarray(above[:2]) - c)))
-            if reach is not None and r0 > reach:          # first draw the object in towards the shoulder
-                inner = c + (np.asarray(above[:2]) - c) * (reach / r0)
-                route = interpolate_poses(above, (inner[0], inner[1], above[2]), 0.05)
-            route = route[:-1] + polar_route(shoulder, route[-1], over, bump)
-            length_m = float(np.sum(np.linalg.norm(np.diff(np.asarray(route), axis=0), axis=1)))
-            hits = G.held_object_hits(route, hang, radius, self._scene_obstacles)
-            blocked = hits > CARRY_HIT_TOLERANCE
-            ranked.append((blocked, hits if blocked else 0, length_m, hits, route))
-        ranked.sort(key=lambda r: r[:3])
-        return [(r[3], r[2], r[4]) for r in ranked]
-
-    def _table_obstacles(self, cloud, table_z, table, est):
-        """Perceived points of everything on the table but the object to pick (dense cells only)."""
-        pts = cloud[(cloud[:, 2] > table_z + 0.01) & (cloud[:, 2] < table_z + 0.6)]
-        if table is not None:
-            pts = pts[(pts[:, 0] > table.aabb_min[0] - 0.02) & (pts[:, 0] < table.aabb_max[0] + 0.02)
-                      & (pts[:, 1] > table.aabb_min[1] - 0.02) & (pts[:, 1] < table.aabb_max[1] + 0.02)]
-        pts = G.dense_points(pts)
-        if est.found:
-            r = 0.5 * math.hypot(est.width, est.length) + 0.01
-            pts = pts[np.hypot(pts[:, 0] - est.centre[0], pts[:, 1] - est.centre[1]) > r]
-        return thin(pts, 0.01)
-
-    def _unfold(self, arm):
-        key = (arm, round(self.robot.world_yaw(), 3))
-        if key not in self._unfolds:
-            self._unfolds[key] = self.planner.unfold(arm, list(REST[arm]), self._fixture_bodies())
-        return self._unfolds[key]
-
-    def _fixture_bodies(self):
-        return [s.body for s in self._fixtures().values()]
-
-    def _leave_rest(self, arm, unfold):
-        yaw0 = self.robot.world_yaw()
-        self.mover.turn(yaw0 + unfold.turn)
-        self.mover.follow(arm, [self.robot.arm_joint_values(arm), list(unfold.exit), list(unfold.ready)],
-                          speed_fraction=self.free_speed_fraction)
-        self.mover.turn(yaw0)
-
-    def _plan_motion(self, arm, plan, table_z, box, length):
-        """Every joint path of the pick, planned before anything moves; raises _Abort when there is none."""
-        fixtures = self._fixture_bodies()
-        unfold = self._unfold(arm)
-        if unfold is None:
-            raise _Abort(f"the {arm} arm has no collision-free way out of its rest pose")
-        ready = list(unfold.ready)
-        obstacles = self._scene_obstacles
-        gx, gy, gz = plan.position
-        hang = gz - table_z                              # the held object's bottom is this far below the tool
-        candidates = []
-        # IK seeds: the ready pose, and with the upper arm rolled either way (the elbow higher or lower: a 7-DOF
-        # arm reaches the same gripper pose with its elbow anywhere on a circle)
-        seeds = [ready] + [[v + (d if k == 2 else 0.0) for k, v in enumerate(ready)] for d in (0.8, -0.8)]
-        for flip, seed in itertools.product((0.0, math.pi), seeds):   # flip: the wrist turned half a turn
-            orn = G.closing_yaw_orientation(plan.yaw + flip)
-            for carry_z in CARRY_HEIGHTS:
-                if carry_z < gz + APPROACH_ABOVE_M + 0.005:
-                    break
-                above = (gx, gy, carry_z)
-                pre = (gx, gy, gz + APPROACH_ABOVE_M)
-                q_above = self.planner.ik_from(arm, seed, above, orn)
-                if q_above is None:
-                    continue
-                down = self.planner.ik_chain(arm, q_above, [(w, orn) for w in interpolate_poses(above, pre, 0.03)])
-                final = down and self.planner.ik_chain(arm, down[-1], [(w, orn) for w in
-                                                                       interpolate_poses(pre, plan.position, 0.02)])
-                if not final:
-                    continue
-                # configurations of the way down that would put the arm into a neighbour seen on the table
-                hits = self.planner.cloud_hits(arm, down + final, obstacles)
-                cost = float(np.sum(np.abs(np.subtract(q_above, ready))))
-                candidates.append((hits, cost, flip, carry_z, q_above, down, final))
-                break
-        if not candidates:
-            raise _Abort(f"pick position ({gx:.3f}, {gy:.3f}, {gz:.3f}) is out of reach of the {arm} arm "
-                         f"(no inverse-kinematics solution with the gripper down)")
-        failures = []
-        candidates.sort(key=lambda c: c[:2])
-        if candidates[0][0]:
-            self.log.warning("%s arm: every way down to (%.3f, %.3f, %.3f) passes close to an object seen next to it",
-                             arm, gx, gy, gz)
-        for _, _, flip, carry_z, q_above, down, final in candidates[:3]:
-            approach = self.planner.plan_path(arm, ready, q_above, fixtures, obstacles, max_iterations=300)
-            if approach is None:                         # the cloud is only a sensor's view: go straight if the
-                if not self.planner.path_clear(arm, [ready, q_above], fixtures)[0]:      # static map allows it
-                    failures.append("no collision-free approach")
-                    continue
-                self.log.warning("%s arm: the approach passes close to objects seen on the table", arm)
-                approach = [ready, q_above]
-            carry = self._plan_carry(arm, down[0], (gx, gy, carry_z), plan.yaw + flip, box, hang, length)
-            if carry is None:
-                failures.append("no path to the dropbox")
-                continue
-            over_box, lower, slot, bad = carry
-            if bad:
-                self.log.warning("%s arm: carrying passes close to objects seen on the table", arm)
-            home = self.planner.plan_path(arm, lower[0], ready, fixtures)
-            if home is None:
-                failures.append("no collision-free way back from the dropbox")
-                continue
-            return {"unfold": unfold, "approach": approach + down[1:], "descend": [down[-1]] + final[1:],
-                    "lift": [final[-1]] + final[::-1][1:] + down[::-1][1:],
-                    "carry": over_box, "lower": lower, "home": home, "slot": slot}
-        raise _Abort("no collision-free motion: " + "; ".join(failures))
-
-    def _plan_carry(self, arm, q_start, above, yaw, box, hang, length, budget=6):
-        """Joint paths from above the object to above a free slot of the dropbox and down to the release height:
-        (carry, lower, (slot offset, half length, height), arm configurations close to perceived objects), the
-        first whose arm and held object keep clear of what the camera saw on the table, else the least bad of
-        `budget` IK-feasible tries; None if none is feasible."""
-        name, lo, hi = box
-        long_axis = 0 if (hi[0] - lo[0]) >= (hi[1] - lo[1]) else 1
-        centre = (lo + hi) / 2
-        rim = float(hi[2])
-        half_interior = (hi[long_axis] - lo[long_axis]) / 2 - 0.015
-        # the object's long side along the box's long side: fingers closing across the box
-        yaw_box = 0.0 if long_axis == 1 else math.pi / 2
-        best, tries = None, 0
-        for offset, under_top in drop_slots(self._placed[name], length / 2, SLOT_RANGE, half_interior)[:3]:
-            drop = centre.copy()
-            drop[long_axis] += offset
-            release_z = max(rim, float(lo[2]) + under_top) + RELEASE_ABOVE_RIM_M + hang
-            over = (float(drop[0]), float(drop[1]), max(above[2], release_z + 0.02))
-            for (swept, _, path), drop_yaw in itertools.product(self._carry_routes(arm, above, over, hang, length)[:2],
-                                                                 (yaw_box, yaw_box + math.pi, yaw)):
-                turn = math.remainder(drop_yaw - yaw, 2 * math.pi)
-                poses = [(w, G.closing_yaw_orientation(yaw + turn * i / max(len(path) - 1, 1)))
-                         for i, w in enumerate(path)]
-                chain = self.planner.ik_chain(arm, q_start, poses, max_joint_step=0.5)
-                if chain is None:
-                    continue
-                down = self.planner.ik_chain(arm, chain[-1], [(w, poses[-1][1]) for w in
-                                                               interpolate_poses(over, (over[0], over[1], release_z),
-                                                                                 0.03)])
-                if down is None:
-                    continue
-                tries += 1
-                bad = self.planner.cloud_hits(arm, chain, self._scene_obstacles) + int(swept > CARRY_HIT_TOLERANCE)
-                if best is None or bad < best[3]:
-                    best = (chain, down, (offset, length / 2, hang), bad)
-                if bad == 0 or tries >= budget:
-                    return best
-        return best
-
-    def _follow(self, arm, qs, speed, monitor=None, free=False):
-        tool = self.planner.tool_positions(arm, qs) if speed else None
-        return self.mover.follow(arm, qs, cartesian_speed=speed, tool_path=tool, monitor=monitor,
-                                 speed_fraction=self.free_speed_fraction if free else None)
-
-    def _go_home(self, arm, out, to_ready=None):
-        """Back to the rest pose the way the arm left it (ready, turn, exit, rest, turn back)."""
-        t = self.sim.sim_time_s
-        here = self.robot.arm_joint_values(arm)
-        rest = list(REST[arm])
-        unfold = self._unfold(arm)
-        if max(abs(a - b) for a, b in zip(here, rest)) > 0.02:
-            if unfold is None:
-                self.mover.follow(arm, [here, rest], speed_fraction=self.free_speed_fraction)
-            else:
-                path = to_ready or self.planner.plan_path(arm, here, list(unfold.ready), self._fixture_bodies())
-                self.mover.follow(arm, [here] + list((path or [here, list(unfold.ready)])[1:]),
-                                  speed_fraction=self.free_speed_fraction)
-                yaw0 = self.robot.world_yaw()
-                self.mover.turn(yaw0 + unfold.turn)
-                self.mover.follow(arm, [self.robot.arm_joint_values(arm), list(unfold.exit), rest],
-                                  speed_fraction=self.free_speed_fraction)
-                self.mover.turn(yaw0)
-        self.robot.command_gripper(arm, 0.0)
-        out.phases["home"] = self.sim.sim_time_s - t
-
-    def _finger_bodies(self, arm, finger):
-        link = self.robot.links[f"{arm}_gripper_{finger}_finger_link"]
-        return {c[2] for c in p.getContactPoints(bodyA=self.robot.body, linkIndexA=link,
-                                                 physicsClientId=self.sim.client) if c[2] != self.robot.body}
-
-    def _held_body(self, arm):
-        """The dynamic body both fingers touch (finger contact sensing), else None."""
-        both = self._finger_bodies(arm, "l") & self._finger_bodies(arm, "r")
-        dynamic = [b for b in both if p.getDynamicsInfo(b, -1, physicsClientId=self.sim.client)[0] > 0]
-        return dynamic[0] if dynamic else None
-
-    def _holding(self, arm, body):
-        return body in self._finger_bodies(arm, "l") or body in self._finger_bodies(arm, "r")
-
-    # --- evaluation (simulator state) ----------------------------------------------------------------------------
-    def _evaluate(self, out, before, box):
+    def _evaluate(self, out, before, place):
         after = self.sim.object_states()
         table = before.get("table")
         out.knocked = knocked_objects(before, after, self.sim.object_names(), table,
                                       exclude={out.picked_name} if out.picked_name else set())
-        if out.placed_body is None:
+        box = self.dropbox_at(place)
+        if out.placed_body is None or box is None:
             out.success = False
             return
         state = next((s for s in after.values() if s.body == out.placed_body), None)
         inside = state is not None and in_dropbox(state.aabb_min, state.aabb_max, box[1], box[2])
-        out.success = inside
+        right_object = out.picked_name is not None and (out.picked_name == out.object_name
+                                                        or (state is not None and state.model == out.object_name))
+        out.success = inside and right_object
         if out.message == "placed":
-            if inside:
-                out.message = f"placed {out.picked_name} in dropbox {box[0]}"
-            else:
+            if not inside:
                 out.dropped = True
+                out.failure = "not in box"
                 out.message = f"released {out.picked_name} but it is not inside dropbox {box[0]}"
-        if out.picked_name and out.picked_name != out.object_name:
-            out.message += f" (asked for {out.object_name})"
+            elif not right_object:
+                out.failure = "wrong object"
+                out.message = f"placed {out.picked_name} in dropbox {box[0]}, but the request was for " \
+                              f"{out.object_name}: failure"
+            else:
+                out.message = f"placed {out.picked_name} in dropbox {box[0]}"
+        elif out.picked_name and not right_object:
+            out.message += f" (held {out.picked_name}, asked for {out.object_name})"
 
 
-def run_scene(sim, requests: Sequence[Tuple], logger=None, executor=None) -> List[PickPlaceOutcome]:
-    """Execute (object_name, arm, pick_position, place_position[, grasp_yaw]) requests in order."""
+def _without_target(cmap, perceived, grow_m=0.03, cell_m=0.01):
+    """The map without what stands where the target is (its footprint grown by grow_m, from just above the table to
+    just above its top): the planner may touch the object it picks, whatever the map's maker left of it (a
+    cluster split in two, a neighbour's label on a part of it)."""
+    est = perceived.estimate
+    if not len(est.points) or not len(cmap):
+        return cmap
+    cells = np.unique(np.floor(est.points[:, :2] / cell_m).astype(np.int64), axis=0)
+    grow = int(math.ceil(grow_m / cell_m))
+    offsets = np.array([(i, j) for i in range(-grow, grow + 1) for j in range(-grow, grow + 1)])
+    near = {tuple(c) for c in (cells[:, None, :] + offsets[None, :, :]).reshape(-1, 2)}
+    map_cells = np.floor(cmap[:, :2] / cell_m).astype(np.int64)
+    inside = np.fromiter((tuple(c) in near for c in map_cells), dtype=bool, count=len(cmap))
+    band = (cmap[:, 2] > perceived.table_z + 0.01) & (cmap[:, 2] < est.top_z + 0.05)
+    return cmap[~(inside & band)]
+
+
+def _solid_to_table(cmap, table_z, leaf_m=0.02):
+    """The map with what stands on the table taken as solid down to it: the camera sees the tops and front faces
+    of the objects; their backs, and what they hide, are out of sight, and the arm must not pass there. Points
+    over the table (cells holding table points) are extended down to it in leaf_m steps."""
+    if not len(cmap):
+        return cmap
+    on_table = np.abs(cmap[:, 2] - table_z) < 0.01
+    cells = {tuple(c) for c in np.floor(cmap[on_table, :2] / leaf_m).astype(np.int64)}
+    above = cmap[(cmap[:, 2] > table_z + 1.5 * leaf_m)]
+    mine = np.fromiter((tuple(c) in cells for c in np.floor(above[:, :2] / leaf_m).astype(np.int64)), dtype=bool,
+                       count=len(above))
+    fill = []
+    for x, y, z in above[mine]:
+        levels = np.arange(z - leaf_m, table_z + 0.5 * leaf_m, -leaf_m)
+        fill.append(np.column_stack([np.full(len(levels), x), np.full(len(levels), y), levels]))
+    return np.vstack([cmap] + fill) if fill else cmap
+
+
+def _rotate_xy(point, yaw):
+    c, s = math.cos(yaw), math.sin(yaw)
+    x, y, z = point
+    return (c * x - s * y, s * x + c * y, z)
+
+
+def _box_key(box):
+    return (round(box.centre[0], 2), round(box.centre[1], 2))
+
+
+def run_scene(sim, requests: Sequence[Tuple], collision_map, logger=None, executor=None) -> List[PickPlaceOutcome]:
+    """Execute (object_name, arm, pick_position, place_position[, grasp_yaw]) requests in order, all planned in
+    the same collision map."""
     executor = executor or PickPlaceExecutor(sim, logger=logger)
-    return [executor.execute(*r) for r in requests]
+    return [executor.execute(r[0], r[1], r[2], r[3], collision_map, *r[4:]) for r in requests]

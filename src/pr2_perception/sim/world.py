@@ -84,7 +84,12 @@ class SceneSpec(Checked):
 
     @classmethod
     def load(cls, name_or_path):
-        """A scene by name (`test1`, `1`) from config/worlds/, or by path to a YAML file."""
+        """A scene by name (`test1`, `1`) from config/worlds/, by path to a YAML file, or `layout_<seed>`: that
+        seed's random layout (sim.layouts, built-in object sizes)."""
+        from .layouts import layout_from_name   # here: layouts builds on this module
+        layout = layout_from_name(name_or_path)
+        if layout is not None:
+            return layout.scene
         path = world_path(name_or_path)
         data = read_yaml(path, SceneError, "world")
         try:

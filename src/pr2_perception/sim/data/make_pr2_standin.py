@@ -6,7 +6,7 @@ ships; this script only exists so the numbers (offsets, inertias) are computed i
 
 Kinematics follow the PR2 (pr2_description) where it matters for reach and for the sensor:
   * base 0.65 x 0.65 x 0.30, base_link 0.051 above the floor, torso_lift_link at (-0.05, 0, 0.739675) with the torso
-    fully down (the lift is fixed here: the RoboND world never moves it);
+    fully down (the perception pose), lifting up to TORSO_TRAVEL;
   * shoulders 0.188 either side of the torso, shoulder_lift 0.1 ahead of the pan axis, upper arm 0.4, forearm 0.321,
     gripper_tool_frame 0.18 ahead of the wrist, PR2 joint axes and limits;
   * the head chain is placed so that head_camera_link sits exactly where the RoboND RGBD camera is (REFERENCE below).
@@ -27,6 +27,11 @@ BASE_LINK_Z = 0.051                   # PR2 base_footprint -> base_link
 BASE_SIZE = (0.65, 0.65, 0.30)        # box, bottom 0.01 above the floor
 BASE_BOTTOM_Z = 0.01
 TORSO_XYZ = (-0.05, 0.0, 0.739675)    # base_link -> torso_lift_link (PR2, torso down)
+# The torso lifts (PR2: a prismatic torso_lift_joint, 0.31 m of travel). The RoboND perception pose is the torso
+# down; the arm raises it to carry a tall object over a dropbox rim at 0.805 m (the gripper pointing down reaches no
+# higher than ~1.0 m with the shoulders at 0.79 m). Faster than the PR2's 0.013 m/s, so a pick stays short.
+TORSO_TRAVEL = 0.2
+TORSO_VELOCITY = 0.05
 SHOULDER_XYZ = (0.05, 0.188, 0.0)     # torso_lift_link -> shoulder pan axis (y mirrored for the right arm)
 HEAD_PAN_XYZ = (-0.01707, 0.0, 0.38145)   # torso_lift_link -> head_pan_link (PR2)
 CAMERA_AHEAD_OF_HEAD = 0.06           # the camera sits this far in front of head_tilt_link, so the head is behind it
@@ -196,7 +201,8 @@ def build():
     bottom, top = BASE_BOTTOM_Z + BASE_SIZE[2] - torso_z0, 1.15 - torso_z0
     add(Link("torso_lift_link", 36.0,
              [Shape("box", (0.26, 0.2, top - bottom), (-0.08, 0, (top + bottom) / 2), material="grey")]),
-        Joint("torso_lift_joint", "fixed", "base_link", "torso_lift_link", xyz=TORSO_XYZ))
+        Joint("torso_lift_joint", "prismatic", "base_link", "torso_lift_link", xyz=TORSO_XYZ, axis=(0, 0, 1),
+              lower=0.0, upper=TORSO_TRAVEL, effort=10000.0, velocity=TORSO_VELOCITY, damping=1000.0))
 
     # head: pan/tilt fixed; head_tilt_link carries the camera pitch so head_camera_link is the camera pose exactly
     add(Link("head_pan_link", 6.0, [Shape("cylinder", (0.05, 0.2), (0, 0, 0.1), material="dark")]),

@@ -550,10 +550,13 @@
     <child link="base_link"/>
     <origin xyz="0 0 0.051" rpy="0 0 0"/>
   </joint>
-  <joint name="torso_lift_joint" type="fixed">
+  <joint name="torso_lift_joint" type="prismatic">
     <parent link="base_link"/>
     <child link="torso_lift_link"/>
     <origin xyz="-0.05 0 0.739675" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="0" upper="0.2" effort="10000" velocity="0.05"/>
+    <dynamics damping="1000" friction="0"/>
   </joint>
   <joint name="head_pan_joint" type="fixed">
     <parent link="torso_lift_link"/>

@@ -1,0 +1,173 @@
+#!/usr/bin/env python3
+"""Pick and place on seeded random layouts (pr2_perception.sim.layouts), in-process (no ROS), with the trained model.
+
+Per layout: load the world, look at both side tables (turning in place) for the collision map, then work through
+the pick list the way pr2_mover does (manipulation.pick_session): before each request a fresh frame is recognised
+(ObjectRecognizer with the trained model), the request goes to the first pending item it shows, and the collision
+map (the perceived table and objects, the side tables seen while turned, the target removed) goes with it to
+PickPlaceExecutor. Scored from the simulator's final state: pick-list items in their correct dropbox, dropped (held,
+then not in a box), knocked over (another object moved > 2 cm or left the table), unreachable, grasp failures,
+simulated seconds per pick.
+
+    python3 bench/layouts_bench.py [--layouts 30] [--first-seed 0 | --seeds S ...] [--models-dir DIR]
+                                   [--course-fixtures] [--model results/model.npz] [--budget 6.0] [-v]
+
+--course-fixtures writes a Gazebo-format fixture library laid out like the course's (a `table` and a `dropbox`
+whose link is yawed inside its SDF, with a concave open-box mesh collision) to a temporary folder and uses it
+(before any --models-dir). The course's scenes: bench/pick_place_bench.py.
+"""
+import argparse
+import logging
+import os
+import statistics
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.normpath(os.path.join(HERE, ".."))
+sys.path.insert(0, os.path.join(ROOT, "src"))
+
+from pr2_perception.manipulation.collision_map import LOOK_AROUND_YAWS, CollisionMap  # noqa: E402
+from pr2_perception.manipulation.pick_list import PickItem, read_dropboxes  # noqa: E402
+from pr2_perception.manipulation.pick_place import Detection  # noqa: E402
+from pr2_perception.manipulation.pick_session import PickSession  # noqa: E402
+from pr2_perception.evaluation.outcomes import in_dropbox  # noqa: E402
+from pr2_perception.sim.layouts import layout_scene_num, random_layout  # noqa: E402
+from pr2_perception.sim.motion import ArmMover, run_steps  # noqa: E402
+from pr2_perception.sim.pick_place_executor import DEFAULT_PLANNING_BUDGET_S, PickPlaceExecutor  # noqa: E402
+from pr2_perception.sim.world import Simulator  # noqa: E402
+
+
+def load_recognizer(model_path, min_confidence):
+    from pr2_perception.perception.config import PipelineConfig
+    from pr2_perception.perception.model_file import load_model
+    from pr2_perception.perception.pipeline import PerceptionPipeline
+    from pr2_perception.perception.recognition import ObjectRecognizer
+    config = PipelineConfig.from_yaml(os.path.join(ROOT, "config", "perception.yaml"))
+    return ObjectRecognizer(PerceptionPipeline(config), load_model(model_path), min_confidence)
+
+
+def look_around(sim, cmap):
+    """Turn to each side table (the world joint, stepped), add what the camera sees there, turn back."""
+    mover = ArmMover(sim)
+    for yaw in LOOK_AROUND_YAWS:
+        run_steps(mover.turn(yaw, max_velocity=0.5, max_s=6.0))
+        cmap.add_surroundings(sim.capture().points)
+    run_steps(mover.turn(0.0, max_velocity=0.5, max_s=6.0))
+
+
+def run_world(scene, pick_list, dropboxes, recognizer, models_dirs, seed, scene_num, max_attempts=2,
+              planning_budget_s=2.0):
+    started = time.perf_counter()
+    box_of = {item.name: f"dropbox_{next(b.name for b in dropboxes if b.group == item.group)}" for item in pick_list}
+    with Simulator(models_dirs=models_dirs, seed=seed) as sim:
+        sim.load_scene(scene)
+        cmap = CollisionMap()
+        look_around(sim, cmap)
+        session = PickSession(scene_num, pick_list, dropboxes, max_attempts=max_attempts)
+        executor = PickPlaceExecutor(sim, planning_budget_s=planning_budget_s)
+        outcomes = []
+        try:
+            while not session.finished:
+                recognition = recognizer.recognize(sim.capture().points)
+                detections = [Detection(o.label, o.full_cluster, o.confidence) for o in recognition.objects]
+                request = session.next_request(detections)
+                if request is None:
+                    break
+                cmap.set_scene(recognition)
+                target = max((d for d in detections if d.label == request.object_name), key=lambda d: d.confidence)
+                out = executor.execute(request.object_name, request.arm_name, request.pick_position,
+                                       request.place_position, cmap.without(request.object_name)[:, :3],
+                                       target_points=target.points)
+                session.record(request, out.success, out.message)
+                outcomes.append(out)
+        finally:
+            executor.close()
+        final = sim.object_states()
+        correct = [item.name for item in pick_list
+                   if item.name in final and in_dropbox(final[item.name].aabb_min, final[item.name].aabb_max,
+                                                        final[box_of[item.name]].aabb_min,
+                                                        final[box_of[item.name]].aabb_max)]
+    knocked = sorted({k for o in outcomes for k in o.knocked})
+    return dict(items=len(pick_list), correct=len(correct), outcomes=outcomes, knocked=knocked,
+                dropped=sum(1 for o in outcomes if o.dropped),
+                unreachable=sum(1 for o in outcomes if o.failure == "unreachable"),
+                grasp=sum(1 for o in outcomes if o.failure == "grasp"),
+                missing=session.summary()["never_seen"], wall=time.perf_counter() - started,
+                times=[o.sim_time_s for o in outcomes if o.grasped],
+                plan=[o.planning_wall_s for o in outcomes])
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--layouts", type=int, default=30, help="how many seeded layouts (default 30)")
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--seeds", type=int, nargs="+", help="these layout seeds instead")
+    parser.add_argument("--models-dir", help="a model library searched before the built-in one")
+    parser.add_argument("--course-fixtures", action="store_true",
+                        help="use a generated Gazebo-format fixture library laid out like the course's")
+    parser.add_argument("--model", default=os.path.join(ROOT, "results", "model.npz"))
+    parser.add_argument("--min-confidence", type=float, default=0.6)
+    parser.add_argument("--budget", type=float, default=DEFAULT_PLANNING_BUDGET_S,
+                        help="planning wall-time budget per request, s (0: unlimited; default %(default)s)")
+    parser.add_argument("-v", "--verbose", action="store_true")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.ERROR, format="%(name)s: %(message)s")
+    if not os.path.isfile(args.model):
+        print(f"no trained model at {args.model} (make demo creates one)")
+        return 2
+    recognizer = load_recognizer(args.model, args.min_confidence)
+    dropboxes = read_dropboxes(os.path.join(ROOT, "config", "dropbox.yaml"))
+    tmp = None
+    models_dirs = [args.models_dir] if args.models_dir else []
+    if args.course_fixtures:
+        from pr2_perception.sim.gazebo_fixtures import write_course_fixtures
+        tmp = tempfile.TemporaryDirectory(prefix="course-fixtures-")
+        models_dirs = [write_course_fixtures(tmp.name)] + models_dirs
+    print(f"perception: ObjectRecognizer with {args.model}; models: {', '.join(models_dirs) or 'built-in'}",
+          flush=True)
+
+    library = Simulator(models_dirs=models_dirs, floor=False).library if models_dirs else None
+    worlds = []
+    for seed in args.seeds or range(args.first_seed, args.first_seed + args.layouts):
+        layout = random_layout(seed, library, test_scene_num=layout_scene_num(seed))
+        worlds.append((f"layout {seed}", layout.scene, [PickItem(n, g) for n, g in layout.pick_list], seed,
+                       layout.scene.test_scene_num))
+
+    print(f"\n{'world':>12} {'items':>5} {'in box':>6} {'dropped':>7} {'knocked':>7} {'unreach':>7} {'grasp':>5} "
+          f"{'unseen':>6} {'sim s/pick med':>14} {'plan s max':>10} {'wall s':>7}", flush=True)
+    rows = []
+    for name, scene, items, seed, num in worlds:
+        r = run_world(scene, items, dropboxes, recognizer, models_dirs, seed, num,
+                      planning_budget_s=args.budget or None)
+        rows.append(r)
+        med = statistics.median(r["times"]) if r["times"] else float("nan")
+        print(f"{name:>12} {r['items']:>5} {r['correct']:>6} {r['dropped']:>7} {len(r['knocked']):>7} "
+              f"{r['unreachable']:>7} {r['grasp']:>5} {len(r['missing']):>6} {med:>14.1f} "
+              f"{max(r['plan'], default=0):>10.2f} {r['wall']:>7.1f}", flush=True)
+        for o in r["outcomes"]:
+            if not o.success:
+                print(f"{'':>14}- {o.object_name} ({o.arm}): {o.message}", flush=True)
+        for m in r["missing"]:
+            print(f"{'':>14}- {m}: never detected", flush=True)
+        if r["knocked"]:
+            print(f"{'':>14}- knocked: {', '.join(r['knocked'])}", flush=True)
+    items = sum(r["items"] for r in rows)
+    correct = sum(r["correct"] for r in rows)
+    times = [t for r in rows for t in r["times"]]
+    plans = [t for r in rows for t in r["plan"]]
+    print(f"\ntotal: {correct}/{items} pick-list items in the correct dropbox ({100.0 * correct / max(items, 1):.1f}%)"
+          f", {sum(r['dropped'] for r in rows)} dropped, {sum(len(r['knocked']) for r in rows)} knocked, "
+          f"{sum(r['unreachable'] for r in rows)} unreachable, {sum(r['grasp'] for r in rows)} grasp failures, "
+          f"{sum(len(r['missing']) for r in rows)} never detected; sim time per pick median "
+          f"{statistics.median(times) if times else float('nan'):.1f} s, max {max(times, default=float('nan')):.1f} s; "
+          f"planning wall time median {statistics.median(plans) if plans else float('nan'):.2f} s, "
+          f"max {max(plans, default=float('nan')):.2f} s; wall {sum(r['wall'] for r in rows):.0f} s")
+    if tmp is not None:
+        tmp.cleanup()
+    return 0 if correct >= 0.97 * items else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,74 @@
+"""Working through a pick list one request at a time, perceiving again between picks (ROS-free).
+
+After each pick the scene has changed: the picked object is gone, its neighbours may have moved, objects it hid
+come into view. So every request is planned from a fresh recognition: the first pick-list item still pending that
+this recognition detects. An item not detected now is tried again once it is (a later recognition may see it);
+an item whose pick failed is tried again up to max_attempts times in all. pr2_mover drives a session from
+perception_node's stable results; the benches drive one in-process.
+"""
+import logging
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional
+
+from .pick_place import Detection, PickPlaceRequestData, make_yaml_dict, plan_pick_place
+
+
+@dataclass
+class ItemRecord:
+    name: str
+    group: str
+    attempts: int = 0
+    placed: bool = False
+    messages: List[str] = field(default_factory=list)
+
+
+class PickSession:
+    def __init__(self, test_scene_num, pick_list, dropboxes, max_attempts=2, arm_for_group=None, logger=None):
+        self.scene = test_scene_num
+        self.pick_list = list(pick_list)
+        self.dropboxes = list(dropboxes)
+        self.max_attempts = int(max_attempts)
+        self.arm_for_group = arm_for_group
+        self.log = logger or logging.getLogger(__name__)
+        self.items: Dict[str, ItemRecord] = {i.name: ItemRecord(i.name, i.group) for i in self.pick_list}
+        self.executed: List[dict] = []       # one entry per request sent (the output_<n>.yaml fields + outcome)
+
+    @property
+    def pending(self):
+        """Pick-list items neither placed nor out of attempts, in pick-list order."""
+        return [i for i in self.pick_list if not self.items[i.name].placed
+                and self.items[i.name].attempts < self.max_attempts]
+
+    @property
+    def finished(self):
+        return not self.pending
+
+    def next_request(self, detections: List[Detection]) -> Optional[PickPlaceRequestData]:
+        """The request for the first pending item these detections include, or None (nothing pending is seen).
+        Items not tried yet go first, in pick-list order; then those whose pick failed (what blocked them may
+        have gone since: a neighbour picked, the object nudged), least tried first."""
+        pending = sorted(self.pending, key=lambda i: self.items[i.name].attempts)   # stable: pick-list order
+        if not pending:
+            return None
+        plan = plan_pick_place(self.scene, pending, self.dropboxes, detections, arm_for_group=self.arm_for_group,
+                               logger=self.log)
+        if not plan.requests:
+            return None
+        order = {i.name: k for k, i in enumerate(pending)}
+        return min(plan.requests, key=lambda r: order[r.object_name])
+
+    def record(self, request: PickPlaceRequestData, success: bool, message: str = ""):
+        item = self.items[request.object_name]
+        item.attempts += 1
+        item.placed = item.placed or bool(success)
+        item.messages.append(message)
+        self.executed.append(dict(make_yaml_dict(request), success=bool(success), message=str(message)))
+
+    def summary(self):
+        placed = [n for n, r in self.items.items() if r.placed]
+        failed = [n for n, r in self.items.items() if not r.placed and r.attempts]
+        never = [n for n, r in self.items.items() if not r.attempts]
+        return {"placed": placed, "failed": failed, "never_seen": never}
+
+
+__all__ = ["PickSession", "ItemRecord"]

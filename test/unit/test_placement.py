@@ -1,0 +1,67 @@
+"""manipulation.placement: the dropbox as the collision map shows it, and where to release in it."""
+import math
+
+import numpy as np
+import pytest
+
+from pr2_perception.manipulation.placement import SLOT_RANGE, DropboxEstimate, drop_slots, estimate_dropbox
+
+PLACE = (0.0, 0.71, 0.605)
+
+
+def box_points(centre=(0.0, 0.71), size=(0.60, 0.30, 0.20), floor_z=0.605, yaw=0.0, spacing=0.02, keep=None):
+    """Points on an open box's walls, rim and floor as a camera would show them (keep: a mask function of x-y)."""
+    sx, sy, sz = size
+    pts = []
+    for z in np.arange(floor_z + 0.01, floor_z + sz + 1e-9, spacing):
+        for x in np.arange(-sx / 2, sx / 2 + 1e-9, spacing):
+            pts += [(x, -sy / 2, z), (x, sy / 2, z)]
+        for y in np.arange(-sy / 2, sy / 2 + 1e-9, spacing):
+            pts += [(-sx / 2, y, z), (sx / 2, y, z)]
+    for x in np.arange(-sx / 2, sx / 2, spacing):          # the floor, seen from above
+        for y in np.arange(-sy / 2, sy / 2, spacing):
+            pts.append((x, y, floor_z + 0.01))
+    pts = np.asarray(pts)
+    c, s = math.cos(yaw), math.sin(yaw)
+    xy = pts[:, :2] @ np.array([[c, s], [-s, c]]) + centre
+    pts = np.column_stack([xy, pts[:, 2]])
+    return pts[keep(pts)] if keep else pts
+
+
+def test_the_course_box_from_its_points():
+    table = np.column_stack([np.random.default_rng(0).uniform(-0.45, 0.45, (800, 2)) + (0, 0.7), np.full(800, 0.61)])
+    box = estimate_dropbox(np.vstack([box_points(), table]), PLACE)
+    assert isinstance(box, DropboxEstimate)
+    assert abs(math.remainder(box.long_yaw, math.pi)) < 0.05 and -math.pi / 2 < box.long_yaw <= math.pi / 2
+    assert box.half_long == pytest.approx(0.30, abs=0.015) and box.half_short == pytest.approx(0.15, abs=0.015)
+    assert box.rim_z == pytest.approx(0.805, abs=0.01) and box.inner_floor_z == pytest.approx(0.615, abs=0.01)
+    assert box.contains_xy([(0.2, 0.71)])[0] and not box.contains_xy([(0.0, 0.9)])[0]
+    np.testing.assert_allclose(box.point_at(0.1), (0.1, 0.71), atol=0.01)
+
+
+def test_half_a_box_seen_is_the_whole_box():
+    """The camera saw only the box's +x half: the box is symmetric about the place pose (its origin)."""
+    box = estimate_dropbox(box_points(keep=lambda p: p[:, 0] > -0.02), PLACE)
+    assert box.half_long == pytest.approx(0.30, abs=0.02) and box.half_short == pytest.approx(0.15, abs=0.02)
+
+
+def test_a_box_turned_across():
+    box = estimate_dropbox(box_points(yaw=math.pi / 2), PLACE)
+    assert abs(abs(box.long_yaw) - math.pi / 2) < 0.05 and box.half_long == pytest.approx(0.30, abs=0.015)
+
+
+@pytest.mark.parametrize("points, place", [
+    (np.zeros((0, 3)), PLACE),                                          # an empty map
+    (box_points(), (3.0, 3.0, 0.605)),                                  # nothing there
+    (box_points(), (0.0, 0.71, float("nan"))),                          # a NaN place pose
+    (np.column_stack([np.zeros(50), np.full(50, 0.71), np.full(50, 0.61)]), PLACE),   # a flat table only
+    (np.zeros((10, 2)), PLACE),                                         # not points
+])
+def test_nothing_box_like_is_none(points, place):
+    assert estimate_dropbox(points, place) is None
+
+
+def test_drop_slots_stay_in_the_reachable_range_and_in_the_box():
+    slots = drop_slots([], 0.08, SLOT_RANGE, 0.285)
+    assert all(SLOT_RANGE[0] - 1e-9 <= x <= SLOT_RANGE[1] + 1e-9 for x, _ in slots)
+    assert all(abs(x) + 0.08 <= 0.285 + 1e-9 for x, _ in slots)

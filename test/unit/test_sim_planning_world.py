@@ -1,0 +1,71 @@
+"""sim.planning_world: the planner's own pybullet world, the collision map's points as voxels."""
+import numpy as np
+import pybullet as p
+import pytest
+
+from pr2_perception.sim.motion import ArmPlanner
+from pr2_perception.sim.planning_world import PlanningWorld
+from pr2_perception.sim.robot import REST
+
+
+@pytest.fixture
+def world():
+    w = PlanningWorld()
+    yield w
+    w.close()
+
+
+def test_its_own_client_and_robot(world):
+    from pr2_perception.sim.world import Simulator
+    with Simulator(floor=False) as sim:
+        assert world.client != sim.client and world.robot.client == world.client
+
+
+def test_every_voxel_counts_however_many(world):
+    """pybullet's compound shapes keep only 16 children (measured): each voxel must stand on its own."""
+    xs = np.arange(0.4, 2.4, 0.05)                      # 40 voxels in a row, far from the robot
+    world.set_map(np.column_stack([xs, np.full(len(xs), 1.5), np.full(len(xs), 0.8)]))
+    assert len(world.voxels) == 40
+    probe = p.createMultiBody(0, p.createCollisionShape(p.GEOM_SPHERE, radius=0.005,
+                                                        physicsClientId=world.client),
+                              basePosition=[xs[-1], 1.5, 0.8], physicsClientId=world.client)
+    touching = [b for b in world.obstacles if p.getClosestPoints(b, probe, 0.0, physicsClientId=world.client)]
+    assert len(touching) == 1
+
+
+def test_hits_a_link_in_a_voxel_and_not_one_clear_of_it(world):
+    tool = np.asarray(world.robot.tool_pose("left").position)
+    world.set_map([tool + (0.5, 0.0, 0.0)])
+    assert world.robot_hits() is None
+    link = world.robot.links["left_gripper_palm_link"]
+    palm = np.asarray(p.getLinkState(world.robot.body, link, physicsClientId=world.client)[0])
+    world.set_map([tool + (0.5, 0.0, 0.0)], key="same")
+    world.set_map([palm + (0.0, 0.0, 0.3)], key="new")   # above the tucked arm, near nothing
+    assert world.robot_hits(margin_m=0.0) is None
+    # turned so that the left arm meets a voxel placed where its palm will be
+    planner = ArmPlanner(world.robot, world.client)
+    with planner.at_yaw(0.6):
+        turned = np.asarray(p.getLinkState(world.robot.body, link, computeForwardKinematics=True,
+                                           physicsClientId=world.client)[0])
+    world.set_map([turned], key="turned")
+    assert world.robot_hits() is None                     # not where the robot stands now
+    with planner.at_yaw(0.6):
+        assert world.robot_hits() is not None
+
+
+def test_self_filter_drops_what_the_robot_stands_in(world):
+    """Voxels on the robot (its arm in the map, sensor shadow) and in the base's turning circle are no obstacles."""
+    world.sync({n: v for n, v in zip(world.robot.arm_joint_names("left"), REST["left"])})
+    elbow = np.asarray(world.robot.link_pose("left_elbow_flex_link").position)
+    base_edge = (0.34, 0.0, 0.28)                        # the base's front edge, seen by the camera
+    table = (0.5, 0.0, 0.61)
+    world.set_map([elbow, base_edge, table])
+    assert world.removed_by_self_filter == 2 and len(world.voxels) == 1
+    np.testing.assert_allclose(world.voxels[0], table)
+
+
+def test_points_share_a_voxel_and_bad_points_are_ignored(world):
+    world.set_map([[1.0, 1.0, 0.8], [1.005, 1.002, 0.801], [np.nan, 1.0, 0.8], [np.inf, 0, 0]])
+    assert len(world.voxels) == 1
+    world.set_map(np.zeros((0, 3)))
+    assert len(world.voxels) == 0 and len(world.obstacles) == 0
