@@ -24,7 +24,7 @@ import numpy as np
 
 from .model_mesh import Mesh, cache_root, publish_dir, write_mtl, write_obj
 
-GENERATOR_VERSION = 3
+GENERATOR_VERSION = 4  # 4: the course fixtures (side tables = the table model, dropbox yaw 0)
 
 # The course's fixtures, in the course's model frames, so a world file means the same whichever library provides
 # the model: `table` is the course's short_table (the main table and both side tables: top 0.54 x 0.914 at z 0.61,
