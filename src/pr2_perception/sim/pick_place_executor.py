@@ -325,6 +325,7 @@ class PickPlaceExecutor:
                 sign = 1.0 if gy > self._shoulder_xy(arm)[1] else -1.0
             yaws = [sign * y for y in BASE_YAWS] + [-sign * y for y in BASE_YAWS[1:]]
         reach_failures = []
+        blocked = self._why["descent hits map"]      # IK solutions whose way down the map blocks (see below)
         for yaw in yaws:
             self.planner.check_deadline("reaching for the object")
             with self.planner.at_yaw(yaw):
@@ -340,6 +341,12 @@ class PickPlaceExecutor:
             result = self._plan_from(arm, plan, perceived, box, yaw, ready, candidates, hang, length, unfold, retry)
             if result is not None:
                 return result
+        if len(reach_failures) == len(yaws) and self._why["descent hits map"] > blocked:
+            # the gripper gets there, but the arm behind it would pass through something perceived: not "out of
+            # reach" (a neighbour in the way may be picked first, and the item tried again)
+            raise _Abort(f"no collision-free way down to ({gx:.3f}, {gy:.3f}, {gz:.3f}) for the {arm} arm, even with "
+                         f"the base turned by up to {max(BASE_YAWS):.1f} rad: the arm behind the gripper would pass "
+                         "through what the collision map shows", "no path")
         if len(reach_failures) == len(yaws):
             raise _Abort(f"pick position ({gx:.3f}, {gy:.3f}, {gz:.3f}) is out of reach of the {arm} arm, even with "
                          f"the base turned by up to {max(BASE_YAWS):.1f} rad (no inverse-kinematics solution with "
@@ -742,22 +749,19 @@ class PickPlaceExecutor:
         out.phases["home"] = self.sim.sim_time_s - t
 
     def _torso_holding(self, arm, height_m):
-        monitor = self._grip_monitor(arm)
         self.robot.command_torso(height_m)
-        waited = 0.0
-        while waited < 6.0 and abs(self.robot.torso_height() - height_m) > 0.003:
-            yield from self.mover.wait(self.mover.CONTROL_DT)
-            waited += self.mover.CONTROL_DT
-            why = monitor()
-            if why:
-                return why
-        return None
+        return (yield from self._holding_until(arm, lambda: abs(self.robot.torso_height() - height_m) <= 0.003,
+                                               6.0))
 
     def _turn_holding(self, arm, yaw):
-        monitor = self._grip_monitor(arm)
         self.robot.command_world_yaw(yaw, max_velocity=0.6)
+        return (yield from self._holding_until(arm, lambda: abs(self.robot.world_yaw() - yaw) <= 0.005, 4.0))
+
+    def _holding_until(self, arm, reached, max_s):
+        """Step until reached() or max_s, watching the grip: the reason the object was lost, or None."""
+        monitor = self._grip_monitor(arm)
         waited = 0.0
-        while waited < 4.0 and abs(self.robot.world_yaw() - yaw) > 0.005:
+        while waited < max_s and not reached():
             yield from self.mover.wait(self.mover.CONTROL_DT)
             waited += self.mover.CONTROL_DT
             why = monitor()
@@ -898,6 +902,9 @@ class PickPlaceExecutor:
                               f"{out.object_name}: failure"
             else:
                 out.message = f"placed {out.picked_name} in dropbox {box[0]}"
+        elif out.success:          # the grip was lost on the way, but the object fell where it should be
+            out.dropped, out.failure = False, ""
+            out.message = f"placed {out.picked_name} in dropbox {box[0]} (it left the fingers early: {out.message})"
         elif out.picked_name and not right_object:
             out.message += f" (held {out.picked_name}, asked for {out.object_name})"
 
