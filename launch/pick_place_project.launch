@@ -29,6 +29,8 @@
   <arg name="min_confidence" default="0.6"/>
   <!-- evaluation: pr2_sim writes pick outcomes (simulator truth) and an overhead PNG after each pick here -->
   <arg name="report_dir" default=""/>
+  <!-- wall time pick_place_routine may spend planning one request (s); the world keeps stepping meanwhile -->
+  <arg name="planning_budget_s" default="6.0"/>
 
   <rosparam unless="$(eval bool(str(layout)))" command="load" file="$(arg pick_list)"/>
   <rosparam command="load" file="$(arg dropbox)"/>
@@ -43,6 +45,7 @@
     <param name="height" value="$(arg height)"/>
     <param name="seed" value="$(arg seed)"/>
     <param name="report_dir" value="$(arg report_dir)"/>
+    <param name="planning_budget_s" value="$(arg planning_budget_s)"/>
   </node>
 
   <node if="$(arg perception)" pkg="pr2_perception" type="perception_node" name="perception_node" output="screen"

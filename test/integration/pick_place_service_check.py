@@ -127,6 +127,12 @@ class PickPlaceService(unittest.TestCase):
         self.refused("'book' is not among the objects perception detected", name="book")
         self.refused("the object there is 'soap2'", name="soap")
         self.refused("no dropbox seen at the place position", place=(10.0, 10.0, 0.605))
+        # the other arm's box: refused by planning (on the planner thread, within the budget), clouds flowing
+        # (or the budget ran out first on a busy machine: refused all the same, in bounded time)
+        n_clouds = len(self.clouds)
+        resp = self.refused("failed", arm="right")
+        self.assertRegex(resp.message, r"out of reach of the right arm|budget")
+        self.assertGreater(len(self.clouds), n_clouds, "no cloud while the request was planned")
 
     def test_4_a_second_request_while_picking_is_refused_and_clouds_keep_flowing(self):
         self.publish_map()

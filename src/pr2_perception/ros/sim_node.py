@@ -39,9 +39,10 @@ from ..sim.pick_place_executor import DEFAULT_PLANNING_BUDGET_S, PickPlaceOutcom
 from ..sim.world import SceneSpec, Simulator
 from ..validation import Checked, InputError, spec
 
-USAGE = """usage: rosrun pr2_perception pr2_sim [_world:=test1] [_models_dir:=DIR] [_rate:=2.0] [_noise:=true]
-                                    [_width:=640] [_height:=480] [_seed:=0] [_planning_budget_s:=3.0]
-                                    [_map_max_age_s:=120] [_report_dir:=DIR]
+USAGE = f"""usage: rosrun pr2_perception pr2_sim [_world:=test1] [_models_dir:=DIR] [_rate:=2.0] [_noise:=true]
+                                    [_width:=640] [_height:=480] [_seed:=0]
+                                    [_planning_budget_s:={DEFAULT_PLANNING_BUDGET_S}] [_map_max_age_s:=120]
+                                    [_report_dir:=DIR]
 
 The pybullet world (DIRECT, TinyRenderer). Publishes /pr2/world/points, /camera/rgb/image_raw, /joint_states, TF;
 subscribes /pr2/world_joint_controller/command (std_msgs/Float64, radians); serves ~spawn_model, ~capture_sample,
