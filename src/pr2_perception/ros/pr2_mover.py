@@ -160,9 +160,11 @@ class Pr2Mover:
             self._fresh_after, self._fresh_queue = rospy.Time.now(), []
 
     def _stable_recognition(self, timeout_s=STABLE_RECOGNITION_TIMEOUT_S):
-        """The recognition that completes ~stable_frames matching fresh ones, or None (timeout, shutdown)."""
+        """The recognition that completes ~stable_frames matching fresh ones (or the last of ~stable_frames in a row
+        that show no object at all: the table is cleared, nothing left to pick), or None (timeout, shutdown)."""
         stabilizer = ResultStabilizer(frames_required=self.config.stable_frames)
         deadline = rospy.Time.now() + rospy.Duration(timeout_s)
+        empty = 0                      # fresh recognitions in a row with no object: the table is cleared
         while not rospy.is_shutdown() and rospy.Time.now() < deadline:
             with self._fresh:
                 if not self._fresh_queue:
@@ -170,7 +172,8 @@ class Pr2Mover:
                 queue, self._fresh_queue = self._fresh_queue, []
             for recognition, _ in queue:
                 detections = [Detection(o.label, o.full_cluster, o.confidence) for o in recognition.objects]
-                if stabilizer.update(detections):
+                empty = 0 if detections else empty + 1
+                if stabilizer.update(detections) or empty >= self.config.stable_frames:
                     return recognition
         return None
 

@@ -243,6 +243,9 @@ class SimNode:
             "pr2_sim: pick_place_routine %s (%s arm): %s, %.1f s simulated, %.2f s planning%s", name, arm,
             "placed" if outcome.success else f"failed: {outcome.message}", outcome.sim_time_s,
             outcome.planning_wall_s, f"; knocked {outcome.knocked}" if outcome.knocked else "")
+        if not outcome.success and outcome.rejections:
+            rospy.logwarn("pr2_sim: pick_place_routine %s: planning candidates rejected: %s", name,
+                          ", ".join(f"{why} {n}" for why, n in sorted(outcome.rejections.items())))
         message = outcome.message if outcome.success else f"failed ({outcome.failure}): {outcome.message}"
         return PickPlaceResponse(bool(outcome.success), message)
 

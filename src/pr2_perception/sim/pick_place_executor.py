@@ -89,6 +89,7 @@ class PickPlaceOutcome:
     attempts: int = 0                        # grasps tried
     planning_wall_s: float = 0.0             # wall time spent planning (all calls)
     phases: dict = field(default_factory=dict)   # phase -> simulated seconds
+    rejections: dict = field(default_factory=dict)   # planning candidates rejected, by why (for the log)
 
 
 class PlanCall:
@@ -184,6 +185,7 @@ class PickPlaceExecutor:
         it, when known (grasp.estimate_object)."""
         start = self.sim.sim_time_s
         out = PickPlaceOutcome(False, "", 0.0, object_name=str(object_name), arm=str(arm))
+        self._why.clear()
         try:
             pick, place = self._checked_request(object_name, arm, pick_position, place_position, collision_map)
         except _Abort as exc:
@@ -211,6 +213,7 @@ class PickPlaceExecutor:
         yield from self._settle(2.0)
         self._evaluate(out, before, place)
         out.sim_time_s = self.sim.sim_time_s - start
+        out.rejections = {why: n for why, n in self._why.items() if n}
         (self.log.info if out.success else self.log.warning)("pick %s (%s arm): %s in %.1f s sim", object_name, arm,
                                                              out.message, out.sim_time_s)
         return out
