@@ -119,3 +119,16 @@ def test_novel_clusters_are_told_from_known_ones(trained, tabletop_set):
     assert (rejected == UNKNOWN_LABEL).mean() > 0.9 and (confidence[rejected == UNKNOWN_LABEL] == 0).all()
     off = ObjectClassifier(config, novelty_margin=0, size_ratio=0).fit(X, y)
     assert not off.novel(far, off.predict(far)).any()
+
+
+def test_larger_than_trained_allows_a_margin(trained, tabletop_set):
+    """An extent a few mm past the class's largest training extent is larger only without a margin; one a margin
+    beyond is larger with it too."""
+    X, _, _ = tabletop_set
+    labels = trained.predict(X[:1])
+    x = X[:1].copy()
+    x[:, -6] = trained.max_extents_[labels[0]][0] + 0.003
+    assert trained.larger_than_trained(x, labels).all()
+    assert not trained.larger_than_trained(x, labels, margin_m=0.005).any()
+    x[:, -6] += 0.005
+    assert trained.larger_than_trained(x, labels, margin_m=0.005).all()

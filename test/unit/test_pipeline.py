@@ -305,6 +305,24 @@ def test_clusters_that_cannot_be_objects_are_dropped():
     assert len(PerceptionPipeline(off, backend="auto").run(pts).clusters) == 3
 
 
+def test_a_line_of_voxels_is_no_object():
+    """A veil of mixed depth pixels along one camera ray behind a box edge (one voxel wide, measured in the
+    challenge world) is dropped as a line; a thin but real object, a 2 cm wide stick, is kept."""
+    rng = np.random.default_rng(6)
+    table = np.column_stack([rng.uniform(0.35, 0.85, 60_000), rng.uniform(-0.45, 0.45, 60_000),
+                             np.full(60_000, 0.61)])
+    t = rng.uniform(0.0, 1.0, 2_000)
+    veil = np.column_stack([0.60 + 0.12 * t, np.full(len(t), -0.2), 0.62 + 0.13 * t])   # a diagonal ray
+    stick = np.column_stack([rng.uniform(0.50, 0.52, 4_000), rng.uniform(0.10, 0.25, 4_000),
+                             rng.uniform(0.62, 0.66, 4_000)])
+    pts = np.vstack([table, veil, stick]).astype(np.float32)
+    result = PerceptionPipeline(PipelineConfig(), backend="auto").run(pts)
+    assert len(result.clusters) == 1 and 0.10 < result.centroids()[0][1] < 0.25
+    assert [why for why, _ in result.dropped if why.startswith("a line")]
+    off = PipelineConfig.from_dict({"object_filter": {"min_thickness_m": 0.0}})
+    assert len(PerceptionPipeline(off, backend="auto").run(pts).clusters) == 2
+
+
 def test_a_two_tier_table_gives_the_objects_on_both_tiers():
     """Tiers at z 0.55 and 0.825 joined by a riser (the challenge world's table): with max_planes 3 the tiers and the
     riser are removed as planes, and each box stands on its own tier; with one plane the upper box comes out as part

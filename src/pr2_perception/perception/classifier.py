@@ -146,14 +146,15 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
                 out[i] |= bool((X[i, -6:-3] > limit).any())
         return out
 
-    def larger_than_trained(self, X, labels):
-        """(n,) bool: some extent of each cluster exceeds the largest its label ever had in training (False without
-        shape features): a hint that it holds more than that object, weaker than novel()'s margin."""
+    def larger_than_trained(self, X, labels, margin_m=0.0):
+        """(n,) bool: some extent of each cluster exceeds the largest its label ever had in training by more than
+        margin_m (False without shape features): a hint that it holds more than that object, weaker than novel()'s
+        margin."""
         self._require_fitted()
         X = self._checked_features(X)
         if not self.max_extents_:
             return np.zeros(len(X), dtype=bool)
-        return np.array([label in self.max_extents_ and bool((x[-6:-3] > self.max_extents_[label]).any())
+        return np.array([label in self.max_extents_ and bool((x[-6:-3] > self.max_extents_[label] + margin_m).any())
                          for x, label in zip(X, labels)], dtype=bool)
 
     def predict(self, X):

@@ -84,11 +84,16 @@ class ClusteringConfig(_Config):
 @dataclass(frozen=True)
 class ObjectFilterConfig(_Config):
     """Clusters that cannot be objects on the table: too flat (their top within min_height_m of the table plane,
-    or below it: the table's front edge, a sheet of noise) or cut by the crop box's sides (a side table, a dropbox
-    rim, whatever the crop slices through): dropped."""
+    or below it: the table's front edge, a sheet of noise), a line (one voxel wide: mixed pixels along a camera ray)
+    or cut by the crop box's sides (a side table, a dropbox rim, whatever the crop slices through): dropped."""
     enabled: bool = spec(True, doc="drop clusters that cannot be objects on the table")
     min_height_m: float = spec(0.015, ge=0, doc="a cluster's top must rise this far above the table plane (m)")
     clip_margin_m: float = spec(0.005, ge=0, doc="a cluster this close to an x or y crop limit is cut by it (m)")
+    # measured in the challenge world: a box edge seen side-on leaves a veil of mixed depth pixels along the camera
+    # rays behind it, one voxel wide (0.5 mm across it), 8-21 voxels long, labelled as the box at 0.56-0.75; the
+    # thinnest cluster of 28 clutter layouts (pieces of half-hidden objects included) spreads 5.0 mm
+    min_thickness_m: float = spec(0.002, ge=0, doc="a cluster whose points spread less than this across its long "
+                                  "axis (std along the second principal axis) is a line, not an object (m)")
 
 
 @dataclass(frozen=True)
@@ -100,6 +105,11 @@ class SplittingConfig(_Config):
     unknown piece of a labelled object joins it."""
     enabled: bool = spec(True, doc="split clusters that may hold several objects, keep splits the classifier confirms")
     split_below_confidence: float = spec(0.8, ge=0, le=1, doc="a labelled cluster below this confidence is tried too")
+    # extents are measured on voxel centroids, and a class's largest is the largest of a few hundred sampled views:
+    # one object seen from a view training never sampled comes out a few mm larger (the book lying flat in scene 3:
+    # 2-3 mm), and each such try costs ~40 ms of splits that the classifier then rejects
+    larger_margin_m: float = spec(0.005, ge=0, doc="a confidently labelled cluster is tried too when an extent exceeds "
+                                  "the largest its label had in training by more than this (m)")
     fine_tolerance_m: float = spec(0.008, ge=0, doc="finer re-clustering tolerance, on voxels half as big (m; 0: off)")
     finer_tolerance_m: float = spec(0.0045, ge=0, doc="a second, finer re-clustering tolerance (m; 0: off)")
     table_skirt_m: float = spec(0.008, ge=0, doc="points this close above the table plane are left out (m)")

@@ -268,6 +268,10 @@ class PerceptionPipeline:
                 top = float(np.percentile(objects[idx, :3].astype(np.float64) @ up[:3] + up[3], 98))
                 if top < cfg.min_height_m:
                     why = f"too flat: its top is {top * 1000:.0f} mm above the table plane"
+            if why is None and cfg.min_thickness_m > 0:
+                thickness = _thickness(objects[idx, :3])
+                if thickness < cfg.min_thickness_m:
+                    why = f"a line: {thickness * 1000:.1f} mm thick"
             for limit in sides:
                 values = objects[idx, AXES[limit.axis]]
                 if why is None and (values.min() <= limit.min_m + cfg.clip_margin_m
@@ -279,6 +283,16 @@ class PerceptionPipeline:
             else:
                 dropped.append((why, len(idx)))
         return kept, kept_supports, dropped
+
+
+def _thickness(xyz):
+    """The spread (std, m) of points along their second principal axis: ~0 for points on a line."""
+    xyz = np.asarray(xyz, dtype=np.float64)
+    if len(xyz) < 3:
+        return 0.0
+    centred = xyz - xyz.mean(axis=0)
+    eigenvalues = np.linalg.eigvalsh(centred.T @ centred / len(xyz))   # ascending
+    return float(np.sqrt(max(eigenvalues[1], 0.0)))
 
 
 def _expand_clusters(clusters, object_rows, n_current, owner):

@@ -74,7 +74,7 @@ class ObjectRecognizer:
         # apart by a model trained on colour: unknown, never a confident guess from its shape alone
         colourless = np.array([not np.isfinite(c[:, 3]).any() for c in result.clusters])
         labels, confidence = np.where(colourless, UNKNOWN_LABEL, labels), np.where(colourless, 0.0, confidence)
-        larger = self.classifier.larger_than_trained(features, labels)
+        larger = self.classifier.larger_than_trained(features, labels, pipeline.config.splitting.larger_margin_m)
         recognition.timings["classify"] = time.perf_counter() - tick
         tick = time.perf_counter()
         splitter = ClusterSplitter(pipeline, self.classifier, self.min_confidence)

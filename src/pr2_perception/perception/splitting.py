@@ -211,7 +211,7 @@ class ClusterSplitter:
             return []
         features = np.array([extract_features(c, self.classifier.features_, self.pipeline.backend) for c, _ in kept])
         labels, confidence = self.classifier.predict_with_confidence(features, self.min_confidence, reject_novel=True)
-        larger = self.classifier.larger_than_trained(features, labels)
+        larger = self.classifier.larger_than_trained(features, labels, self.config.splitting.larger_margin_m)
         return [Part(str(label), float(conf), cloud, part_rows, bool(big))
                 for label, conf, big, (cloud, part_rows) in zip(labels, confidence, larger, kept)]
 
