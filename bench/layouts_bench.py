@@ -53,7 +53,7 @@ def look_around(sim, cmap):
     mover = ArmMover(sim)
     for yaw in LOOK_AROUND_YAWS:
         run_steps(mover.turn(yaw, max_velocity=0.5, max_s=6.0))
-        cmap.add_surroundings(sim.capture().points)
+        cmap.add_surroundings(sim.capture().points, yaw)
     run_steps(mover.turn(0.0, max_velocity=0.5, max_s=6.0))
 
 

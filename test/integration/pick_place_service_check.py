@@ -50,7 +50,7 @@ class PickPlaceService(unittest.TestCase):
         # what perception and pr2_mover would give: the clusters named, the map from a look around
         cmap = CollisionMap()
         for yaw in LOOK_AROUND_YAWS:
-            cmap.add_surroundings(cls._cloud_at(yaw))
+            cmap.add_surroundings(cls._cloud_at(yaw), yaw)
         points = cls._cloud_at(0.0)
         result = PerceptionPipeline().run(points)
         truth = {o.name: np.asarray(o.position[:2]) for o in SceneSpec.load(1).objects}

@@ -76,3 +76,23 @@ def test_surroundings_over_the_table_count_only_from_the_latest_recognition():
 
 def test_look_around_yaws_face_both_side_tables():
     assert len(LOOK_AROUND_YAWS) == 2 and LOOK_AROUND_YAWS[0] > 0 > LOOK_AROUND_YAWS[1]
+
+
+def test_the_robots_own_base_seen_in_a_look_is_not_an_obstacle():
+    """The head camera sees the top of the base (z 0.31, |x|, |y| < 0.335 in the robot's frame) in every look;
+    turned away later, those points would stand where the base sweeps. Cut at the look's heading only: the same
+    place seen from another heading, or a table edge just beyond the footprint, stays."""
+    base = blob((0.28, 0.0, 0.31), n=3000)
+    base[:, 1] = np.linspace(-0.32, 0.32, len(base))
+    table_edge = blob((0.40, 0.0, 0.61), n=3000)
+    cmap = CollisionMap()
+    turned = 0.95
+    c, s = np.cos(turned), np.sin(turned)
+    seen_turned = base.copy()
+    seen_turned[:, 0], seen_turned[:, 1] = c * base[:, 0] - s * base[:, 1], s * base[:, 0] + c * base[:, 1]
+    cmap.add_surroundings(np.vstack([seen_turned, table_edge]), turned)
+    pts = cmap.surroundings
+    assert (pts[:, 2] < 0.45).sum() == 0 and (pts[:, 2] > 0.55).sum() > 0
+    other = CollisionMap()
+    other.add_surroundings(seen_turned, 0.0)      # the same points, said to be seen facing ahead: not its base
+    assert (np.abs(other.surroundings[:, 2] - 0.31) < 0.1).sum() > 0

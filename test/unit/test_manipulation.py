@@ -93,6 +93,22 @@ def test_estimate_object_finds_footprint_among_noise_and_neighbours():
     assert not G.estimate_object(cloud, (0.75, -0.2, 0.65)).found
 
 
+def test_a_shelf_over_the_object_is_an_obstacle_not_part_of_it():
+    """The challenge's upper shelf reaches over the far edge of an object on the lower tier: with the object's
+    cluster given, the shelf's points in its cells are an obstacle, and the footprint and top are the object's."""
+    rng = np.random.default_rng(2)
+    tier = np.column_stack([rng.uniform(0.35, 0.95, 40000), rng.uniform(-0.2, 0.4, 40000), np.full(40000, 0.55)])
+    target = box_cluster((0.10, 0.12, 0.15), 0.0, centre=(0.70, 0.1), table_z=0.55)
+    shelf = np.column_stack([rng.uniform(0.73, 0.95, 20000), rng.uniform(-0.2, 0.4, 20000), np.full(20000, 0.825)])
+    cloud = np.concatenate([tier, target, shelf])
+    est = G.estimate_object(cloud, target.mean(axis=0), table_z=0.55, target=target)
+    assert est.found
+    assert est.top_z == pytest.approx(0.70, abs=0.005)
+    assert min(est.width, est.length) == pytest.approx(0.10, abs=0.01)
+    assert max(est.width, est.length) == pytest.approx(0.12, abs=0.01)
+    assert (np.abs(est.obstacles[:, 2] - 0.825) < 0.01).sum() > 1000       # the shelf, over the object too
+
+
 def test_grasp_modes_and_heights():
     assert G.grasp_mode(0.045) == "narrow" and G.grasp_mode(0.065) == "narrow"
     assert G.grasp_mode(0.093) == "wide" and G.grasp_mode(0.147) == "wide"
@@ -221,7 +237,7 @@ def perceived_map(sim, target):
     mover = ArmMover(sim)
     for yaw in LOOK_AROUND_YAWS:
         run_steps(mover.turn(yaw, max_velocity=0.5, max_s=6.0))
-        cmap.add_surroundings(sim.capture().points)
+        cmap.add_surroundings(sim.capture().points, yaw)
     run_steps(mover.turn(0.0, max_velocity=0.5, max_s=6.0))
     result = PerceptionPipeline().run(sim.capture().points)
     others = [c for c in result.clusters
@@ -388,3 +404,60 @@ def test_a_pick_beyond_the_arm_turns_the_base():
         assert out.success, out.message
         assert out.base_yaw < 0 and out.knocked == []
         _arm_home(sim, "left")
+
+
+def _turned_scene(spec, yaw):
+    """The scene with every fixture and object turned about the robot's axis by yaw (the same workcell, seen by a
+    robot whose home heading is yaw)."""
+    def turned(pl):
+        x, y, z = pl.position
+        c, s = math.cos(yaw), math.sin(yaw)
+        return dataclasses.replace(pl, position=(c * x - s * y, s * x + c * y, z), yaw=pl.yaw + yaw)
+    return dataclasses.replace(spec, fixtures=tuple(turned(f) for f in spec.fixtures),
+                               objects=tuple(turned(o) for o in spec.objects))
+
+
+def test_a_pick_from_another_home_heading_is_the_same_pick_turned():
+    """Scene 1 turned by +90 deg round the robot, the robot turned to face it (home_yaw pi/2): soap2 goes into
+    the (turned) left box as it does at yaw 0, and the robot ends at its home heading. Perception runs in the
+    heading's frame (views.to_heading_frame) so the default crop box applies; everything handed to the executor is
+    in the world frame."""
+    from pr2_perception.perception.views import to_heading_frame, to_world_frame
+    home = math.pi / 2
+    spec = _turned_scene(SceneSpec.load(1), home)
+    with Simulator(seed=0) as sim:
+        sim.load_scene(spec)
+        sim.set_world_yaw(home)
+        truth = true_surface_centroids(sim, sim.object_names())
+        cmap = CollisionMap()
+        mover = ArmMover(sim)
+        for yaw in LOOK_AROUND_YAWS:
+            run_steps(mover.turn(home + yaw, max_velocity=0.5, max_s=6.0))
+            cmap.add_surroundings(sim.capture().points, home + yaw)
+        run_steps(mover.turn(home, max_velocity=0.5, max_s=6.0))
+        result = PerceptionPipeline().run(to_heading_frame(sim.capture().points, home))
+        clusters = [to_world_frame(c, home)[:, :3] for c in result.clusters]
+        others = [c for c in clusters if np.linalg.norm(c.mean(axis=0) - truth["soap2"]) > 0.05]
+        assert len(others) == len(clusters) - 1            # soap2 was seen, and left out of the map
+        world_map = np.vstack([cmap.surroundings[:, :3], to_world_frame(result.table, home)[:, :3]] + others)
+        c, s = math.cos(home), math.sin(home)
+        left_box = (c * LEFT_BOX[0] - s * LEFT_BOX[1], s * LEFT_BOX[0] + c * LEFT_BOX[1], LEFT_BOX[2])
+        executor = PickPlaceExecutor(sim)
+        try:
+            out = executor.execute("soap2", "left", tuple(truth["soap2"]), left_box, world_map, home_yaw=home)
+        finally:
+            executor.close()
+        assert out.success, out.message
+        assert out.knocked == []
+        states = sim.object_states()
+        assert in_dropbox(states["soap2"].aabb_min, states["soap2"].aabb_max, states["dropbox_left"].aabb_min,
+                          states["dropbox_left"].aabb_max)
+        assert abs(sim.robot.world_yaw() - home) < 0.01
+        np.testing.assert_allclose(sim.robot.arm_joint_values("left"), REST["left"], atol=0.03)
+
+
+def test_a_home_yaw_that_is_not_an_angle_fails_without_moving(scene1, scene1_map):
+    sim, truth, executor = scene1
+    out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX, scene1_map, home_yaw=float("nan"))
+    assert not out.success and out.failure == "bad request" and "home_yaw" in out.message
+    _arm_home(sim, "left")

@@ -37,11 +37,17 @@ def dense(points, leaf_size_m, min_points):
 
 
 class CollisionMap:
-    def __init__(self, leaf_size_m=0.02, min_z_m=0.05, max_range_m=3.0, min_points_per_voxel=6):
+    def __init__(self, leaf_size_m=0.02, min_z_m=0.05, max_range_m=3.0, min_points_per_voxel=6,
+                 base_half_width_m=0.35, base_top_m=0.40):
         self.leaf_size_m = leaf_size_m
         self.min_z_m = min_z_m            # the floor is no obstacle for an arm above a table
         self.max_range_m = max_range_m    # what is far from the robot cannot be hit
         self.min_points_per_voxel = min_points_per_voxel   # of a raw camera cloud (dense())
+        # the head camera sees the front of the robot's own base (its top at 0.31 m, 0.67 m square) in every look:
+        # once the robot turns, those points would stand where the base sweeps, so the base's footprint at the
+        # heading of the look is cut out (nothing else can stand there)
+        self.base_half_width_m = base_half_width_m
+        self.base_top_m = base_top_m
         self.table = _EMPTY
         self.objects: List[Tuple[str, float, np.ndarray]] = []   # (label, confidence, points)
         self.surroundings = _EMPTY
@@ -50,17 +56,31 @@ class CollisionMap:
         """The table and the objects of one recognition (pr2_perception.recognition.Recognition)."""
         if recognition is None or recognition.pipeline is None:
             return
-        self.table = thin(recognition.pipeline.table, self.leaf_size_m)
-        self.objects = [(o.label, o.confidence, thin(o.full_cluster, self.leaf_size_m)) for o in recognition.objects]
+        self.set_seen(recognition.pipeline.table, [(o.label, o.confidence, o.full_cluster)
+                                                   for o in recognition.objects])
 
-    def add_surroundings(self, points):
-        """A raw cloud taken while turned (side tables, dropboxes): floor, far and sparse (noise) points dropped,
-        thinned, kept."""
+    def set_seen(self, table_points, objects):
+        """The table and the objects ((label, confidence, points), ...) of one look, already in the map's frame
+        (a recognition made in another frame, turned back: the challenge world's headings)."""
+        self.table = thin(table_points, self.leaf_size_m)
+        self.objects = [(label, confidence, thin(points, self.leaf_size_m)) for label, confidence, points in objects]
+
+    def add_surroundings(self, points, robot_yaw_rad=0.0):
+        """A raw cloud taken while turned to robot_yaw_rad (side tables, dropboxes): floor, far, sparse (noise)
+        points and the robot's own base dropped, thinned, kept."""
         points = np.asarray(points, dtype=np.float32)
         points = points[np.all(np.isfinite(points[:, :3]), axis=1)] if len(points) else _EMPTY
         keep = (points[:, 2] > self.min_z_m) & (np.linalg.norm(points[:, :2], axis=1) < self.max_range_m)
+        keep &= ~self._on_base(points, robot_yaw_rad)
         kept = dense(points[keep], self.leaf_size_m, self.min_points_per_voxel)
         self.surroundings = thin(np.vstack([self.surroundings, kept]), self.leaf_size_m)
+
+    def _on_base(self, points, yaw_rad):
+        c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+        ahead = points[:, 0] * c + points[:, 1] * s         # the robot's frame at that heading
+        side = -points[:, 0] * s + points[:, 1] * c
+        half = self.base_half_width_m
+        return (np.abs(ahead) <= half) & (np.abs(side) <= half) & (points[:, 2] <= self.base_top_m)
 
     def without(self, target_label) -> np.ndarray:
         """Everything, minus the most confident object labelled target_label (the one the pick goes for). Over

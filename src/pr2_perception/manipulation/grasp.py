@@ -260,7 +260,8 @@ def estimate_object(points, pick_position, table_z=None, radius_m=0.25, cell_m=0
     return ObjectEstimate(True, centre, top_z, float(table_z), yaw, width, length, obj, obstacles)
 
 
-def _estimate_in_cells(sel, ij, occupied, origin, n, cell_m, target, table_z, above_table_m, empty):
+def _estimate_in_cells(sel, ij, occupied, origin, n, cell_m, target, table_z, above_table_m, empty,
+                       overhang_gap_m=0.03):
     target = target[target[:, 2] > table_z + above_table_m]
     if len(target) < 10:
         return empty
@@ -269,10 +270,13 @@ def _estimate_in_cells(sel, ij, occupied, origin, n, cell_m, target, table_z, ab
     mine[tij[:, 0], tij[:, 1]] = True
     grown = ndimage.binary_dilation(mine, structure=np.ones((3, 3)))
     dense = occupied[ij[:, 0], ij[:, 1]]
-    obj = sel[mine[ij[:, 0], ij[:, 1]] & dense]
+    # what hangs over the object (the challenge's upper shelf over an object on the lower tier) is no part of it
+    # but an obstacle: the object ends a little above the top of its cluster
+    over = sel[:, 2] > float(target[:, 2].max()) + overhang_gap_m
+    obj = sel[mine[ij[:, 0], ij[:, 1]] & dense & ~over]
     if len(obj) < 10:                      # the fresh frame barely shows it: the cluster itself
         obj = target
-    obstacles = sel[~grown[ij[:, 0], ij[:, 1]] & dense]
+    obstacles = sel[(~grown[ij[:, 0], ij[:, 1]] | over) & dense]
     yaw = grasp_yaw_from_cluster(obj)
     width, length, centre = extents_along(obj[:, :2], yaw)
     top_z = float(np.percentile(obj[:, 2], 98))

@@ -143,7 +143,7 @@ class Pr2Mover:
             if self._turn_to(yaw):
                 points = self._cloud_after(rospy.Time.now())
                 if points is not None:
-                    self.collision_map.add_surroundings(points)
+                    self.collision_map.add_surroundings(points, yaw)
                     rospy.loginfo("perception_node: collision map: side table at %.2f rad added (%d points)",
                                   yaw, len(points))
         self._turn_to(0.0)

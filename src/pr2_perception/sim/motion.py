@@ -56,8 +56,10 @@ class Unfold:
 
 # (turn, pan, lift) candidates for the left arm (mirrored for the right); the other joints stay at rest. Measured
 # with the course's fixtures: only turns of ~0.95 rad get the elbow out behind the side table; much further, the
-# tucked arm on the other side meets the main table's front edge (at ~1.25 rad).
-_UNFOLDS = ((0.95, 2.2, -0.3), (0.95, 2.28, -0.3), (1.0, 2.2, -0.3), (0.9, 2.28, -0.3), (0.95, 2.2, -0.45))
+# tucked arm on the other side meets the main table's front edge (at ~1.25 rad). The last: the challenge world's
+# left arm facing the right wing, the other wing close behind it (of turns 0-1.1 x pans 1.6-2.2, only this one).
+_UNFOLDS = ((0.95, 2.2, -0.3), (0.95, 2.28, -0.3), (1.0, 2.2, -0.3), (0.9, 2.28, -0.3), (0.95, 2.2, -0.45),
+            (1.1, 2.2, -0.3))
 _READY_TOOL = ((0.25, 0.35, 0.95), (0.1, 0.4, 0.95), (0.2, 0.3, 1.0))
 
 

@@ -25,6 +25,11 @@ gripper's encoders and finger pads tell).
 steps() is a generator: it yields the simulated seconds of each control step, or a PlanCall (a piece of planning
 that must not run on the simulator's thread: run it anywhere and send its result back); it returns the outcome.
 Keep one executor per simulator: it remembers where it dropped earlier items (the camera cannot see into the boxes).
+
+A pick is planned in the frame of the robot standing at its home yaw (the heading it starts from and comes back to;
+0 unless the request says otherwise: the challenge world picks facing either side): every perceived input is turned
+into that frame once, so the planner's "straight ahead", base turns and carry round the shoulder are the same at any
+heading.
 """
 import hashlib
 import itertools
@@ -42,6 +47,7 @@ from ..evaluation.outcomes import in_dropbox, knocked_objects
 from ..manipulation import grasp as G
 from ..manipulation.collision_map import thin
 from ..manipulation.placement import SLOT_RANGE, drop_slots, estimate_dropbox
+from ..perception.views import to_heading_frame
 from .motion import ArmMover, ArmPlanner, PlanningTimeout, interpolate_poses, polar_route
 from .planning_world import PlanningWorld
 from .robot import REST, SIDES
@@ -167,22 +173,24 @@ class PickPlaceExecutor:
         self._box_reach = {}                     # (arm, box) -> some slot in reach
         self._heights, self._heights_key = G.HeightMap(np.zeros((0, 3))), None
         self._why = defaultdict(int)             # planning failures by kind, for the log
+        self._home_yaw = 0.0                     # world yaw the current pick is planned from and returns to
 
     def close(self):
         self.world.close()
 
     # --- the routine ------------------------------------------------------------------------------------------
     def execute(self, object_name, arm, pick_position, place_position, collision_map=None, grasp_yaw=None,
-                target_points=None) -> PickPlaceOutcome:
+                target_points=None, home_yaw=0.0) -> PickPlaceOutcome:
         """One pick and place, start to end (the world steps as fast as it can; planning inline)."""
         return drive(self.steps(object_name, arm, pick_position, place_position, collision_map, grasp_yaw,
-                                target_points))
+                                target_points, home_yaw))
 
     def steps(self, object_name, arm, pick_position, place_position, collision_map=None, grasp_yaw=None,
-              target_points=None):
+              target_points=None, home_yaw=0.0):
         """The pick as a generator (see the module docstring). collision_map: (N,3+) perceived points, the target
         removed (what /pr2/3d_map/points carries); target_points: the target's cluster as perception segmented
-        it, when known (grasp.estimate_object)."""
+        it, when known (grasp.estimate_object); everything in the world frame. home_yaw: the world yaw (rad) the
+        robot turns to first, plans from and comes back to."""
         start = self.sim.sim_time_s
         out = PickPlaceOutcome(False, "", 0.0, object_name=str(object_name), arm=str(arm))
         self._why.clear()
@@ -192,20 +200,30 @@ class PickPlaceExecutor:
             out.message, out.failure = str(exc), exc.failure
             self.log.warning("pick %r (%s arm): %s", object_name, arm, out.message)
             return out
+        try:
+            self._home_yaw = float(home_yaw)
+            if not math.isfinite(self._home_yaw):
+                raise ValueError
+        except (TypeError, ValueError):
+            out.message, out.failure = f"home_yaw {home_yaw!r} is not a finite angle", "bad request"
+            self.log.warning("pick %r (%s arm): %s", object_name, arm, out.message)
+            return out
         before = self.sim.object_states()                  # evaluation only
-        frame = self.sim.capture().points[:, :3].astype(np.float64)   # the head camera, now
-        state = self.robot.joint_positions()
-        target = None if target_points is None or not len(target_points) else \
-            np.asarray(target_points, dtype=np.float64)[:, :3]
-        planned = yield PlanCall(self._timed, out, self._plan_pick, arm, pick, place, (frame, target), state,
-                                 np.asarray(collision_map, dtype=np.float64)[:, :3], grasp_yaw, 0, None, None)
+        if abs(self.robot.world_yaw() - self._home_yaw) > 0.005:
+            yield from self.mover.turn(self._home_yaw)
+        frame = self._homed(self.sim.capture().points[:, :3])   # the head camera, now
+        state = self._planning_state()
+        target = None if target_points is None or not len(target_points) else self._homed(target_points)
+        pick_h, place_h = self._homed(pick), self._homed(place)
+        planned = yield PlanCall(self._timed, out, self._plan_pick, arm, pick_h, place_h, (frame, target), state,
+                                 self._homed(collision_map), _minus(grasp_yaw, home_yaw), 0, None, None)
         moved = False
         try:
             if isinstance(planned, _Abort):
                 raise planned
             perceived, plan = planned
             moved = True
-            yield from self._run(out, arm, pick, place, perceived, plan, state)
+            yield from self._run(out, arm, pick_h, place_h, perceived, plan, state)
         except _Abort as exc:
             out.message, out.failure = str(exc), exc.failure
             if moved:
@@ -217,6 +235,19 @@ class PickPlaceExecutor:
         (self.log.info if out.success else self.log.warning)("pick %s (%s arm): %s in %.1f s sim", object_name, arm,
                                                              out.message, out.sim_time_s)
         return out
+
+    def _homed(self, points):
+        """World-frame point(s) (N,3+) or (3,) -> float64 x, y, z in the home frame (the robot at its home yaw)."""
+        pts = np.asarray(points, dtype=np.float64)
+        one = pts.ndim == 1
+        out = to_heading_frame(pts.reshape(-1, pts.shape[-1])[:, :3], self._home_yaw)
+        return out[0] if one else out
+
+    def _planning_state(self):
+        """The robot's joint positions with the world joint relative to the home yaw (what the planner plans in)."""
+        state = self.robot.joint_positions()
+        state["world_joint"] = state.get("world_joint", 0.0) - self._home_yaw
+        return state
 
     def _checked_request(self, object_name, arm, pick_position, place_position, collision_map):
         if not isinstance(object_name, str) or not object_name.strip():
@@ -673,7 +704,7 @@ class PickPlaceExecutor:
         t = self.sim.sim_time_s
         yield from self._leave_rest(arm, plan.unfold)
         if plan.base_yaw:
-            yield from self.mover.turn(plan.base_yaw)
+            yield from self.mover.turn(self._home_yaw + plan.base_yaw)
         out.base_yaw = plan.base_yaw
         attempt = 0
         while True:
@@ -697,7 +728,7 @@ class PickPlaceExecutor:
             self.log.info("%s arm: nothing grasped (%s); trying grasp %d of %d", arm, why, attempt + 1,
                           len(perceived.grasps))
             retry = yield PlanCall(self._timed, out, self._plan_pick, arm, pick, place, None,
-                                   self.robot.joint_positions(), self._map_points, None, attempt, perceived,
+                                   self._planning_state(), self._map_points, None, attempt, perceived,
                                    plan.unfold)
             if isinstance(retry, _Abort):
                 raise _Abort(f"nothing grasped at the pick position ({why}), and no other grasp: {retry}", "grasp")
@@ -713,7 +744,7 @@ class PickPlaceExecutor:
             self.robot.command_torso(plan.torso)
         lost = yield from self._follow(arm, plan.lift, self.lift_speed, monitor=self._grip_monitor(arm))
         if not lost and plan.base_yaw:
-            lost = yield from self._turn_holding(arm, 0.0)
+            lost = yield from self._turn_holding(arm, self._home_yaw)
         if not lost and plan.torso:
             lost = yield from self._torso_holding(arm, plan.torso)
         if not lost:
@@ -774,7 +805,7 @@ class PickPlaceExecutor:
 
     def _fold(self, arm, unfold):
         """From the ready pose back to rest the way the arm left it (turn, exit, rest, turn back)."""
-        yaw0 = 0.0
+        yaw0 = self._home_yaw
         yield from self.mover.turn(yaw0 + unfold.turn)
         yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm)] + [list(q) for q in unfold.path[-2::-1]]
                                      + [list(REST[arm])], speed_fraction=self.free_speed_fraction)
@@ -786,23 +817,24 @@ class PickPlaceExecutor:
         t = self.sim.sim_time_s
         rest = list(REST[arm])
         here = self.robot.arm_joint_values(arm)
-        if max(abs(a - b) for a, b in zip(here, rest)) > 0.02 or abs(self.robot.world_yaw()) > 0.01:
-            path = yield PlanCall(self._plan_home, arm, self.robot.joint_positions(), self._map_points)
+        home = self._home_yaw
+        if max(abs(a - b) for a, b in zip(here, rest)) > 0.02 or abs(self.robot.world_yaw() - home) > 0.01:
+            path = yield PlanCall(self._plan_home, arm, self._planning_state(), self._map_points)
             if path is None:
                 self.log.warning("%s arm: no planned way home; going straight back", arm)
                 path = ("straight", None)
             kind, data = path
             if kind == "fold":
                 unfold, to_ready = data
-                if abs(self.robot.world_yaw()) > 0.005:
-                    yield from self._turn_holding(arm, 0.0)
+                if abs(self.robot.world_yaw() - home) > 0.005:
+                    yield from self._turn_holding(arm, home)
                 yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm)] + to_ready[1:],
                                              speed_fraction=self.free_speed_fraction)
                 if self.robot.torso_height() > 0.003:
                     yield from self.mover.lift_torso(0.0)
                 yield from self._fold(arm, unfold)
             else:
-                yield from self.mover.turn(0.0)
+                yield from self.mover.turn(home)
                 yield from self.mover.lift_torso(0.0)
                 yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm), rest],
                                              speed_fraction=self.free_speed_fraction)
@@ -945,6 +977,10 @@ def _solid_to_table(cmap, table_z, leaf_m=0.02):
         levels = np.arange(z - leaf_m, table_z + 0.5 * leaf_m, -leaf_m)
         fill.append(np.column_stack([np.full(len(levels), x), np.full(len(levels), y), levels]))
     return np.vstack([cmap] + fill) if fill else cmap
+
+
+def _minus(value, offset):
+    return None if value is None else float(value) - float(offset)
 
 
 def _rotate_xy(point, yaw):

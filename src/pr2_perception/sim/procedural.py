@@ -24,7 +24,8 @@ import numpy as np
 
 from .model_mesh import Mesh, cache_root, publish_dir, write_mtl, write_obj
 
-GENERATOR_VERSION = 6  # 6: the course fixtures (no side_table: side tables are `table`) and twin_table
+GENERATOR_VERSION = 7  # 6: the course fixtures (no side_table: side tables are `table`) and twin_table; 7: its legs
+#                        set in from the slab's corners
 
 # The course's fixtures, in the course's model frames, so a world file means the same whichever library provides
 # the model: `table` is the course's short_table (the main table and both side tables: top 0.54 x 0.914 at z 0.61,
@@ -386,10 +387,12 @@ def _table(root, name, top_xy, top_z, thickness, leg, seed):
     _write_model(os.path.join(root, name), mesh, _furniture_texture(seed, (30, 0.35, 0.55)), side)
 
 
-def _twin_table(root, thickness=0.03, shelf_thickness=0.01, leg=0.04):
+def _twin_table(root, thickness=0.03, shelf_thickness=0.01, leg=0.04, leg_inset=0.1):
     """The challenge's two-tier table (TWIN_*): per wing a lower slab on four legs and an upper shelf held by two
     legs at its outer edge. The shelf is thin and has no legs at its inner edge: the camera sees that edge, and a
-    thicker front face or a post there would be a cluster standing on the lower tier, which no plane fit removes."""
+    thicker front face or a post there would be a cluster standing on the lower tier, which no plane fit removes.
+    The slab's legs stand leg_inset in from its corners: at the corner nearest the robot a leg was 6 mm from the
+    base's corners as the robot turned in place (the planner, with its margins, refused every base turn there)."""
     (x0, x1), (y_in, y_mid, y_out) = TWIN_WING_X, TWIN_WING_Y
     low, high = TWIN_TIERS_Z
     surface, legs_uv = (2 / 256, 2 / 256, 126 / 256, 254 / 256), (130 / 256, 2 / 256, 254 / 256, 254 / 256)
@@ -399,7 +402,7 @@ def _twin_table(root, thickness=0.03, shelf_thickness=0.01, leg=0.04):
         parts.append(((x1 - x0, y_out - y_in, thickness), ((x0 + x1) / 2, s * (y_in + y_out) / 2, low - thickness / 2),
                       surface))
         parts += [((leg, leg, low - thickness), (x, s * y, (low - thickness) / 2), legs_uv)
-                  for x in xs for y in (y_in + leg / 2, y_out - leg / 2)]
+                  for x in (x0 + leg_inset, x1 - leg_inset) for y in (y_in + leg_inset, y_out - leg_inset)]
         parts.append(((x1 - x0, y_out - y_mid, shelf_thickness),
                       ((x0 + x1) / 2, s * (y_mid + y_out) / 2, high - shelf_thickness / 2), surface))
         length = high - shelf_thickness - low
