@@ -136,3 +136,24 @@ def test_concavity_is_positive_on_creases_negative_on_edges_and_zero_on_faces():
     at_edge = np.abs(edge_xyz[:, 0] - 0.5) + np.abs(edge_xyz[:, 2] - 0.8) < 0.01
     assert concavity(edge_xyz, edge_normals, 0.015)[at_edge].max() < -0.05
     assert concavity(xyz, np.full_like(normals, np.nan), 0.015).tolist() == [0.0] * len(xyz)   # no normals
+
+
+def _without_band(frame, centre_y, half_width_m):
+    """The frame with the points of a band across the view removed (what a narrow object in front hides)."""
+    keep = ~((np.abs(frame.points[:, 1] - centre_y) < half_width_m) & (frame.points[:, 2] > 0.615))
+    return frame.points[keep]
+
+
+def test_two_pieces_of_one_object_are_joined_two_objects_of_a_kind_are_not(recognizer):
+    """A box seen on both sides of something narrow in front of it comes as two clusters with its label: one object
+    (the union keeps the label). Two such boxes 3 cm apart stay two: together they are larger than any one was."""
+    wide = dict(RED, size=(0.08, 0.16, 0.12))
+    frame = render_tabletop([Box("red", 0.6, 0.0, yaw=0.0, **wide)], seed=4)
+    points = _without_band(frame, 0.0, 0.015)
+    pieces = recognizer.pipeline.run(points).clusters
+    assert len(pieces) == 2, "the premise: the band cuts the box in two clusters"
+    objects = recognizer.recognize(points).objects
+    assert [o.label for o in objects] == ["red"]
+    pair = side_by_side("red", "red", 0.03, 0.0)
+    objects = recognizer.recognize(render_tabletop(pair, seed=4).points).objects
+    assert [o.label for o in objects] == ["red", "red"]

@@ -89,7 +89,7 @@ class ObjectRecognizer:
             for part in parts:
                 recognition.objects.append(_recognized(part.label, part.confidence, part.cluster, full[part.rows],
                                                        members[part.rows], split=True))
-        recognition.objects = _fragments_joined(recognition.objects, splitter)
+        recognition.objects = _same_labels_joined(_fragments_joined(recognition.objects, splitter), splitter)
         recognition.timings["splitting"] = time.perf_counter() - tick
         recognition.timings["total"] = time.perf_counter() - started
         return recognition
@@ -111,6 +111,34 @@ def _fragments_joined(objects, splitter):
         else:
             unknown.append(piece)
     return named + unknown
+
+
+def _same_labels_joined(objects, splitter):
+    """Two clusters given one label within splitting.join_within_m of each other are two pieces of one object (an
+    object behind a narrower one, seen on both sides of it) when together they keep that label, i.e. are neither
+    novel nor larger than that object ever was: joined. Otherwise they stay two of a kind. Measured in clutter: an
+    eraser behind a glue bottle came out as two 'eraser' clusters (0.87 and 0.75), neither of them the eraser."""
+    objects = list(objects)
+    k = 0
+    while k < len(objects):
+        a = objects[k]
+        twin = None
+        if a.label != UNKNOWN_LABEL:
+            same = [j for j in range(k + 1, len(objects)) if objects[j].label == a.label]
+            for n in splitter.neighbours(a.cluster, [objects[j].cluster for j in same]):
+                b = objects[same[n]]
+                part = splitter.joined(a.full_cluster, b.full_cluster, a.label)
+                if part is not None:
+                    twin = same[n]
+                    objects[k] = _recognized(part.label, part.confidence, part.cluster,
+                                             np.concatenate([a.full_cluster, b.full_cluster]),
+                                             np.concatenate([a.members, b.members]), split=a.split or b.split)
+                    break
+        if twin is None:
+            k += 1
+        else:
+            del objects[twin]      # and look at the joined object again: a third piece may join it too
+    return objects
 
 
 def _recognized(label, confidence, cluster, full, members, split=False):
