@@ -2,7 +2,8 @@
 SHELL := /bin/bash
 WS    := .ws
 VENV  := .venv
-PKG_FILES := package.xml CMakeLists.txt setup.py $(wildcard msg/*.msg srv/*.srv cfg/*.cfg scripts/* test/integration/*.test)
+PKG_FILES := package.xml CMakeLists.txt setup.py $(wildcard msg/*.msg srv/*.srv cfg/*.cfg scripts/* test/integration/*.test) \
+             src/pr2_perception/perception/config.py
 
 .PHONY: all setup build demo pipeline-demo test unit bench clean help
 

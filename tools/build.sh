@@ -16,6 +16,14 @@ for entry in "$ROOT"/* "$ROOT"/.ci; do
   ln -sfn "$entry" "$PKG/$(basename "$entry")"
 done
 set +u; source /opt/ros/*/setup.bash 2>/dev/null || true; set -u
+# cfg/Perception.cfg takes its parameters from perception/config.py, which catkin does not know it reads: when
+# config.py is newer than the generated module, the generated files go, so a new pipeline parameter is never missing
+# from perception_node's reconfigure server (it was: KeyError at start-up after an incremental build)
+GENERATED="$WS/devel/lib/python3/dist-packages/pr2_perception/cfg/PerceptionConfig.py"
+if [ -f "$GENERATED" ] && [ src/pr2_perception/perception/config.py -nt "$GENERATED" ]; then
+  rm -f "$GENERATED" "$WS/devel/include/pr2_perception/PerceptionConfig.h"
+  touch cfg/Perception.cfg
+fi
 cd "$WS"
 # --force-cmake: scripts/ and test/*.test are globbed at configure time, so new files need a fresh configure.
 # The venv's python (Debian's 3.x plus PyPI extras) generates the messages and is the interpreter of the node relays.
