@@ -461,3 +461,9 @@ def test_a_home_yaw_that_is_not_an_angle_fails_without_moving(scene1, scene1_map
     out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX, scene1_map, home_yaw=float("nan"))
     assert not out.success and out.failure == "bad request" and "home_yaw" in out.message
     _arm_home(sim, "left")
+
+
+def test_rejections_read_as_one_line():
+    out = PickPlaceOutcome(False, "", 0.0, rejections={"torso lift": 2, "descent hits map": 5})
+    assert out.rejections_text() == "descent hits map 5, torso lift 2"
+    assert PickPlaceOutcome(True, "", 0.0).rejections_text() == ""

@@ -170,9 +170,11 @@ def pick_everything(sim, recognizer, scene_num, pick_list, dropboxes, args, cmap
                                        target_points=target.points, home_yaw=yaw)
                 session.record(request, out.success, out.message)
                 outcomes.append(out)
+                rejected = "" if out.success or not out.rejections else \
+                    f"; planning candidates rejected: {out.rejections_text()}"
                 print(f"heading {heading:+.0f} deg: pick {request.object_name} ({request.arm_name} arm): "
-                      f"{out.message} ({out.sim_time_s:.0f} s simulated, {out.planning_wall_s:.1f} s planning)",
-                      flush=True)
+                      f"{out.message} ({out.sim_time_s:.0f} s simulated, {out.planning_wall_s:.1f} s planning"
+                      f"{rejected})", flush=True)
         in_box = _in_correct_box(executor, sim, pick_list, dropboxes)
     finally:
         executor.close()

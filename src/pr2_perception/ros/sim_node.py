@@ -260,7 +260,7 @@ class SimNode:
             outcome.planning_wall_s, f"; knocked {outcome.knocked}" if outcome.knocked else "")
         if not outcome.success and outcome.rejections:
             rospy.logwarn("pr2_sim: pick_place_routine %s: planning candidates rejected: %s", name,
-                          ", ".join(f"{why} {n}" for why, n in sorted(outcome.rejections.items())))
+                          outcome.rejections_text())
         message = outcome.message if outcome.success else f"failed ({outcome.failure}): {outcome.message}"
         return PickPlaceResponse(bool(outcome.success), message)
 

@@ -97,6 +97,10 @@ class PickPlaceOutcome:
     phases: dict = field(default_factory=dict)   # phase -> simulated seconds
     rejections: dict = field(default_factory=dict)   # planning candidates rejected, by why (for the log)
 
+    def rejections_text(self):
+        """'why n, why n' (sorted), or '' when planning rejected nothing."""
+        return ", ".join(f"{why} {n}" for why, n in sorted(self.rejections.items()))
+
 
 class PlanCall:
     """A piece of planning (fn(*args)) that a driver runs off the simulator's thread; its result goes back into
