@@ -126,9 +126,17 @@ class PerceptionNode:
         # start-up config so the server starts from config/perception.yaml and not from the .cfg's defaults
         from dynamic_reconfigure.server import Server
         from ..cfg import PerceptionConfig
-        for name, value in to_flat(config.pipeline).items():
-            rospy.set_param(f"~{name}", value)
-        self.reconfigure_server = Server(PerceptionConfig, self._on_reconfigure)
+        generated = {p["name"] for p in PerceptionConfig.config_description["parameters"]}
+        stale = [name for name, *_ in flat_parameters() if name not in generated]
+        self.reconfigure_server = None
+        if stale:
+            # a workspace built before these parameters existed: perception still runs, without live tuning
+            rospy.logerr("perception_node: live tuning is off: the generated dynamic_reconfigure module lacks %s "
+                         "(a stale build; `make build` regenerates it)", ", ".join(stale))
+        else:
+            for name, value in to_flat(config.pipeline).items():
+                rospy.set_param(f"~{name}", value)
+            self.reconfigure_server = Server(PerceptionConfig, self._on_reconfigure)
         rospy.loginfo("perception_node: model %s (%s), backend %s, unknown below confidence %.2f",
                       config.model_path, ", ".join(classifier.classes_), pipeline.backend.name,
                       config.min_confidence)
