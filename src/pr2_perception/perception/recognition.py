@@ -116,8 +116,8 @@ def _fragments_joined(objects, splitter):
 def _same_labels_joined(objects, splitter):
     """Two clusters given one label within splitting.join_within_m of each other are two pieces of one object (an
     object behind a narrower one, seen on both sides of it) when together they keep that label, i.e. are neither
-    novel nor larger than that object ever was: joined. Otherwise they stay two of a kind. Measured in clutter: an
-    eraser behind a glue bottle came out as two 'eraser' clusters (0.87 and 0.75), neither of them the eraser."""
+    novel nor larger than that object ever was: joined. Otherwise they stay two of a kind. Measured in clutter
+    (bench/clutter_bench.py, 2 cm gaps, seed 10): one eraser came out as two 'eraser' clusters (0.87 and 0.75)."""
     objects = list(objects)
     k = 0
     while k < len(objects):
