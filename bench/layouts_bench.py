@@ -57,6 +57,11 @@ def look_around(sim, cmap):
     run_steps(mover.turn(0.0, max_velocity=0.5, max_s=6.0))
 
 
+def rejected_note(outcome):
+    """' (planning candidates rejected: why n, ...)' for a failed pick's line, or '' (what to look at next)."""
+    return f" (planning candidates rejected: {outcome.rejections_text()})" if outcome.rejections else ""
+
+
 def run_world(scene, pick_list, dropboxes, recognizer, models_dirs, seed, scene_num, max_attempts=2,
               planning_budget_s=2.0):
     started = time.perf_counter()
@@ -148,7 +153,7 @@ def main(argv=None):
               f"{max(r['plan'], default=0):>10.2f} {r['wall']:>7.1f}", flush=True)
         for o in r["outcomes"]:
             if not o.success:
-                print(f"{'':>14}- {o.object_name} ({o.arm}): {o.message}", flush=True)
+                print(f"{'':>14}- {o.object_name} ({o.arm}): {o.message}{rejected_note(o)}", flush=True)
         for m in r["missing"]:
             print(f"{'':>14}- {m}: never detected", flush=True)
         if r["knocked"]:

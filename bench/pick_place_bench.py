@@ -18,7 +18,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 sys.path.insert(0, os.path.join(HERE, "..", "src"))
 
-from layouts_bench import ROOT, load_recognizer, run_world  # noqa: E402
+from layouts_bench import ROOT, rejected_note, load_recognizer, run_world  # noqa: E402
 
 from pr2_perception.manipulation.pick_list import read_dropboxes, read_pick_list  # noqa: E402
 from pr2_perception.sim.pick_place_executor import DEFAULT_PLANNING_BUDGET_S  # noqa: E402
@@ -57,7 +57,7 @@ def main(argv=None):
                   f"{med:>14.1f} {top:>6.1f} {r['wall']:>7.1f}", flush=True)
             for o in r["outcomes"]:
                 if not o.success:
-                    print(f"{'':>11}- {o.object_name}: {o.message}", flush=True)
+                    print(f"{'':>11}- {o.object_name}: {o.message}{rejected_note(o)}", flush=True)
             if r["knocked"]:
                 print(f"{'':>11}- knocked: {', '.join(r['knocked'])}", flush=True)
     items = sum(r["items"] for r in rows)
