@@ -50,6 +50,16 @@ def test_a_box_turned_across():
     assert abs(abs(box.long_yaw) - math.pi / 2) < 0.05 and box.half_long == pytest.approx(0.30, abs=0.015)
 
 
+def test_an_object_on_the_next_table_is_not_part_of_the_box():
+    # a 6 x 6 x 24 cm box standing on the main table's corner, 11 cm from the dropbox's corner: within the search
+    # radius, but not the box (it once turned the estimate by 0.33 rad and made it 0.45 m long)
+    g = np.arange(0.0, 0.061, 0.02)
+    snack = np.array([(0.355 + x, 0.36 + y, z) for x in g for y in g for z in np.arange(0.66, 0.85, 0.02)])
+    box = estimate_dropbox(np.vstack([box_points(), snack]), PLACE)
+    assert abs(math.remainder(box.long_yaw, math.pi)) < 0.05
+    assert box.half_long == pytest.approx(0.30, abs=0.015) and box.half_short == pytest.approx(0.15, abs=0.015)
+
+
 @pytest.mark.parametrize("points, place", [
     (np.zeros((0, 3)), PLACE),                                          # an empty map
     (box_points(), (3.0, 3.0, 0.605)),                                  # nothing there

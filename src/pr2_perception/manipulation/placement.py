@@ -4,6 +4,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 # Where along a dropbox's long axis (offset from its centre) the gripper can release, gripper down: measured for the
 # course's boxes at y = +-0.71 with the PR2 stand-in (x in [-0.10, 0.22] reachable at the carry heights);
@@ -70,14 +71,33 @@ class DropboxEstimate:
                 & (np.abs(across) <= self.inner_half_short() - margin_m))
 
 
-def estimate_dropbox(points, place_position, search_radius_m=0.5, min_wall_height_m=0.05, min_points=30):
+def _largest_connected(points, link_m):
+    """The points of the biggest group connected in x-y (cells link_m wide, touching at an edge or a corner)."""
+    if not len(points):
+        return points
+    cells = np.floor(points[:, :2] / link_m).astype(np.int64)
+    cells -= cells.min(axis=0)
+    grid = np.zeros(tuple(cells.max(axis=0) + 1), dtype=bool)
+    grid[cells[:, 0], cells[:, 1]] = True
+    labels, n = ndimage.label(grid, structure=np.ones((3, 3), dtype=bool))
+    if n <= 1:
+        return points
+    of_point = labels[cells[:, 0], cells[:, 1]]
+    return points[of_point == np.argmax(np.bincount(of_point))]
+
+
+def estimate_dropbox(points, place_position, search_radius_m=0.5, min_wall_height_m=0.05, min_points=30,
+                     link_m=0.03):
     """The open box the collision map shows at a place pose, or None when nothing box-like is there.
 
     The place pose is the box's origin (bottom centre): the points within search_radius_m of it in x-y that stand
     more than min_wall_height_m above it are its walls (and whatever already lies in it). The box is taken as
     symmetric about the place pose, so a box the camera saw only part of still comes out whole: its long side is
     the major axis of those points, its half extents their robust largest distance from the centre along and
-    across it, its rim the robust top of the points near the walls."""
+    across it, its rim the robust top of the points near the walls. Only the biggest group of those points
+    connected in x-y (link_m cells) counts: an object standing on the main table's corner is within the search
+    radius of the course's boxes, and its points had turned the box by 0.33 rad and made it 0.45 m long
+    (layouts_bench, 6 of 43 collision maps)."""
     pts = np.asarray(points, dtype=np.float64)
     place = np.asarray(place_position, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] < 3 or not len(pts) or place.shape != (3,) or not np.all(np.isfinite(place)):
@@ -86,6 +106,7 @@ def estimate_dropbox(points, place_position, search_radius_m=0.5, min_wall_heigh
     d = pts[:, :2] - place[:2]
     near = pts[(np.hypot(d[:, 0], d[:, 1]) < search_radius_m) & (pts[:, 2] > place[2] + min_wall_height_m)
                & (pts[:, 2] < place[2] + 0.6)]
+    near = _largest_connected(near, link_m)          # not what stands near it on another table
     if len(near) < min_points:
         return None
     rel = near[:, :2] - place[:2]
