@@ -486,12 +486,10 @@ class PickPlaceExecutor:
                 above = self.planner.tool_positions(arm, [q_above])[0]
                 if yaw:                                  # draw the object in before the base turns back with it
                     drawn = self._draw_in(arm, q_above, above, plan.yaw + flip, hang, length)
-                    if drawn is None:
-                        self._why["drawing in"] += 1
-                        continue
                     lift, q_above, above = lift + drawn[1:], drawn[-1], self.planner.tool_positions(arm,
                                                                                                    [drawn[-1]])[0]
             if yaw and not self._turn_back_clear(arm, q_above, above, yaw, hang, length):
+                self._why["turning back"] += 1
                 continue
             turned = _rotate_xy(above, -yaw)                 # where the tool is once the base is back at 0
             with self.planner.at_yaw(0.0):
@@ -507,21 +505,25 @@ class PickPlaceExecutor:
     def _draw_in(self, arm, q_above, above, yaw, hang, length, radius_m=DRAW_IN_RADIUS_M):
         """Joint path from above the object towards the robot's axis (same height, same gripper yaw) until
         radius_m from it, clear of the map, the held object sweeping nothing: what a turned pick does before the
-        base turns back, so the carry starts within easy reach. [q_above] when already that close; None if no way."""
+        base turns back, so the carry starts within easy reach. When something stands in the way, less far in (10
+        cm short of that, else not at all: the turn back and the carry are checked from wherever it ends; measured
+        on layouts_bench, where requiring it rejected picks the carry could make). [q_above] when already that close
+        or when no way in is clear."""
         r = float(np.hypot(above[0], above[1]))
-        if r <= radius_m:
-            return [q_above]
-        end = (above[0] * radius_m / r, above[1] * radius_m / r, above[2])
-        path = interpolate_poses(above, end, 0.04)
-        if self._heights.sweep_top(np.asarray(path)[:, :2], 0.5 * length) > above[2] - hang - CARRY_CLEARANCE_M:
-            return None
         orn = G.closing_yaw_orientation(yaw)
-        chain = self.planner.ik_chain(arm, q_above, [(w, orn) for w in path[1:]], max_joint_step=0.4,
-                                      seed_is_on_path=True)
-        if chain is None or not self.planner.path_clear(arm, [q_above] + chain, self.world.obstacles,
-                                                        margin_m=0.005)[0]:
-            return None
-        return [q_above] + chain
+        for radius in (radius_m, radius_m + 0.1):
+            if r <= radius:
+                return [q_above]
+            end = (above[0] * radius / r, above[1] * radius / r, above[2])
+            path = interpolate_poses(above, end, 0.04)
+            if self._heights.sweep_top(np.asarray(path)[:, :2], 0.5 * length) > above[2] - hang - CARRY_CLEARANCE_M:
+                continue
+            chain = self.planner.ik_chain(arm, q_above, [(w, orn) for w in path[1:]], max_joint_step=0.4,
+                                          seed_is_on_path=True)
+            if chain is not None and self.planner.path_clear(arm, [q_above] + chain, self.world.obstacles,
+                                                             margin_m=0.005)[0]:
+                return [q_above] + chain
+        return [q_above]
 
     @staticmethod
     def _torso_for(carry_z):
