@@ -217,15 +217,30 @@ def test_knocked_objects():
 
 
 def test_drop_slots_pack_from_the_ends_and_avoid_tall_items():
-    first = drop_slots([], 0.08, (-0.10, 0.20), 0.275)
+    first = drop_slots([], 0.08, 0.03, (-0.10, 0.20), 0.275, 0.135)
     assert abs(first[0][0]) == pytest.approx(0.195, abs=0.011)          # an end of the reachable range
-    tall = [(first[0][0], 0.08, 0.233)]                                # a standing snack box, out of the box
-    x, under = drop_slots(tall, 0.08, (-0.10, 0.20), 0.275)[0]
+    assert first[0][1] == pytest.approx(0.0)                            # on the centre line
+    tall = [(first[0][0], 0.0, 0.08, 0.135, 0.233)]                    # a standing snack box across the whole box
+    x, _, under = drop_slots(tall, 0.08, 0.03, (-0.10, 0.20), 0.275, 0.135)[0]
     assert abs(x - first[0][0]) >= 0.16 and under == 0.0               # beside it, not on it
-    full = tall + [(-0.10, 0.08, 0.157), (0.08, 0.03, 0.10)]
-    x, under = drop_slots(full, 0.075, (-0.10, 0.20), 0.275)[0]
+    full = tall + [(-0.10, 0.0, 0.08, 0.135, 0.157), (0.08, 0.0, 0.03, 0.135, 0.10)]
+    x, _, under = drop_slots(full, 0.075, 0.03, (-0.10, 0.20), 0.275, 0.135)[0]
     assert abs(x - first[0][0]) >= 0.15                                # on the low items rather than the tall one
     assert under > 0
+
+
+def test_drop_slots_fill_a_row_beside_an_item_before_stacking():
+    # one narrow item at the end, on the centre line: the next goes beside it, not on it, clear of the walls
+    first = drop_slots([], 0.08, 0.03, (-0.10, 0.20), 0.275, 0.15)[0]
+    assert first[1] == pytest.approx(0.0)
+    placed = [(first[0], first[1], 0.08, 0.03, 0.05)]
+    x, y, under = drop_slots(placed, 0.08, 0.03, (-0.10, 0.20), 0.275, 0.15)[0]
+    assert x == pytest.approx(first[0]) and under == 0.0
+    assert 0.06 + 0.03 - 1e-9 <= abs(y) <= 0.15 - 0.03 - 0.02 + 1e-9    # beside it, with the clearance; off the wall
+    wide = drop_slots(placed, 0.08, 0.08, (-0.10, 0.20), 0.275, 0.15)[0]
+    assert abs(wide[0] - first[0]) >= 0.16                              # no room beside it: the other end
+    spread = drop_slots(placed, 0.08, 0.03, (-0.10, 0.20), 0.275, 0.15, min_apart_m=0.05)[:6]
+    assert all(np.hypot(a[0] - b[0], a[1] - b[1]) >= 0.05 - 1e-9 for i, a in enumerate(spread) for b in spread[:i])
 
 
 # --- real picks ------------------------------------------------------------------------------------------------------

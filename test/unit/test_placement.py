@@ -37,6 +37,7 @@ def test_the_course_box_from_its_points():
     assert box.rim_z == pytest.approx(0.805, abs=0.01) and box.inner_floor_z == pytest.approx(0.615, abs=0.01)
     assert box.contains_xy([(0.2, 0.71)])[0] and not box.contains_xy([(0.0, 0.9)])[0]
     np.testing.assert_allclose(box.point_at(0.1), (0.1, 0.71), atol=0.01)
+    np.testing.assert_allclose(box.point_at(0.1, -0.05), (0.1, 0.66), atol=0.01)   # across: left of the long axis
 
 
 def test_half_a_box_seen_is_the_whole_box():
@@ -72,6 +73,6 @@ def test_nothing_box_like_is_none(points, place):
 
 
 def test_drop_slots_stay_in_the_reachable_range_and_in_the_box():
-    slots = drop_slots([], 0.08, SLOT_RANGE, 0.285)
-    assert all(SLOT_RANGE[0] - 1e-9 <= x <= SLOT_RANGE[1] + 1e-9 for x, _ in slots)
-    assert all(abs(x) + 0.08 <= 0.285 + 1e-9 for x, _ in slots)
+    slots = drop_slots([], 0.08, 0.04, SLOT_RANGE, 0.285, 0.135)
+    assert all(SLOT_RANGE[0] - 1e-9 <= x <= SLOT_RANGE[1] + 1e-9 for x, _, _ in slots)
+    assert all(abs(x) + 0.08 <= 0.285 + 1e-9 and abs(y) + 0.04 <= 0.135 + 1e-9 for x, y, _ in slots)

@@ -12,27 +12,43 @@ from scipy import ndimage
 SLOT_RANGE = (-0.10, 0.22)
 
 
-def drop_slots(placed, half_length, slot_range, half_interior, depth_m=0.19, step_m=0.01):
-    """Release offsets along a dropbox's long axis, best first, for an item half_length long (along the axis)
-    given the items already dropped there [(offset, half length, height)]: an offset costs the overlap with each
-    earlier item weighted by its height, heavily when it stands out of the box (an item dropped on it would rest
-    above the rim); ties go to offsets far from the middle (pack from the ends). Returns [(offset, top of what is
-    under it, above the box floor)]."""
-    lo = max(slot_range[0], -half_interior + half_length)
-    hi = min(slot_range[1], half_interior - half_length)
+def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m=0.19,
+               step_m=0.01, clearance_m=0.03, wall_margin_m=0.02, min_apart_m=0.0):
+    """Where to release the next item in a dropbox, best first: (along, across) offsets from the box's centre (along
+    its long side and across it) for an item whose footprint there is half_along x half_across, given the items
+    already dropped [(along, across, half along, half across, height)].
+
+    An offset costs its footprint's overlap with each earlier one (grown by clearance_m: a dropped item lands some
+    cm from where it was let go, 5 cm once in layouts_bench's layout 26) weighted by that item's height, heavily
+    when it stands out of the box (an item dropped on it would rest above the rim). Ties go to offsets far from the
+    middle along the box, then to its centre line: items pack from the ends, side by side where they fit, before
+    any lands on another. Across, a footprint keeps wall_margin_m more from the walls than half_interior_across
+    says (a box estimated from its points comes out ~2 cm wider than it is). min_apart_m > 0 keeps only offsets
+    that far from every better one (distinct places to try). Returns [(along, across, top of what is under it,
+    above the box's floor)]."""
+    lo = max(slot_range[0], -half_interior + half_along)
+    hi = min(slot_range[1], half_interior - half_along)
     if lo > hi:                                   # longer than the box allows: its middle
         lo = hi = (slot_range[0] + slot_range[1]) / 2
-    ranked = []
-    for x in np.arange(lo, hi + 1e-9, step_m):
-        cost, under = 0.0, 0.0
-        for offset, half, height in placed:
-            overlap = min(x + half_length, offset + half) - max(x - half_length, offset - half)
-            if overlap > 0:
-                cost += overlap * (height + (10.0 if height > depth_m - 0.02 else 0.0))
-                under = max(under, height)
-        ranked.append((round(cost, 6), -abs(float(x)), float(x), under))
-    ranked.sort()
-    return [(x, under) for _, _, x, under in ranked]
+    reach_across = max(half_interior_across - half_across - wall_margin_m, 0.0)
+    alongs = np.arange(lo, hi + 1e-9, step_m)
+    out = np.append(np.arange(0.0, reach_across, step_m), reach_across)    # from the centre line to the walls
+    acrosses = np.unique(np.concatenate([-out, out]))
+    x, y = (a.ravel() for a in np.meshgrid(alongs, acrosses, indexing="ij"))
+    cost, under = np.zeros(len(x)), np.zeros(len(x))
+    for offset, side, half, half_side, height in placed:
+        along = np.minimum(x + half_along, offset + half) - np.maximum(x - half_along, offset - half)
+        across = np.minimum(y + half_across, side + half_side) - np.maximum(y - half_across, side - half_side)
+        near = np.clip(along + clearance_m, 0.0, None) * np.clip(across + clearance_m, 0.0, None)
+        cost += near * (height + (10.0 if height > depth_m - 0.02 else 0.0))
+        under = np.where((along > 0) & (across > 0), np.maximum(under, height), under)
+    order = np.lexsort((np.round(np.abs(y), 8), -np.round(np.abs(x), 8), np.round(cost, 8)))
+    slots = []
+    for i in order:
+        if min_apart_m > 0 and any(math.hypot(x[i] - a, y[i] - b) < min_apart_m for a, b, _ in slots):
+            continue
+        slots.append((float(x[i]), float(y[i]), float(under[i])))
+    return slots
 
 
 @dataclass(frozen=True)
@@ -57,10 +73,11 @@ class DropboxEstimate:
     def inner_half_short(self, wall_m=0.015):
         return self.half_short - wall_m
 
-    def point_at(self, offset_m):
-        """(x, y) `offset_m` from the centre along the long side."""
-        return (self.centre[0] + offset_m * math.cos(self.long_yaw),
-                self.centre[1] + offset_m * math.sin(self.long_yaw))
+    def point_at(self, offset_m, across_m=0.0):
+        """(x, y) `offset_m` from the centre along the long side and `across_m` across it (to its left, facing
+        along the long side)."""
+        c, s = math.cos(self.long_yaw), math.sin(self.long_yaw)
+        return (self.centre[0] + offset_m * c - across_m * s, self.centre[1] + offset_m * s + across_m * c)
 
     def contains_xy(self, xy, margin_m=0.0):
         """True where (N,2) points lie inside the box's inner footprint shrunk by margin_m."""

@@ -170,7 +170,7 @@ class PickPlaceExecutor:
         self.descend_speed, self.approach_speed = descend_speed, approach_speed
         self.lift_speed, self.carry_speed, self.release_speed = lift_speed, carry_speed, release_speed
         self.free_speed_fraction = free_speed_fraction
-        self._placed = defaultdict(list)         # dropbox (rounded place x, y) -> [(offset, half length, height)]
+        self._placed = defaultdict(list)         # dropbox (rounded place x, y) -> [drop_slots' placed items]
         self._map_points = np.zeros((0, 3))
         self._scene_obstacles = np.zeros((0, 3))
         self._unfolds = {}                       # arm -> the last motion.Unfold found
@@ -494,7 +494,7 @@ class PickPlaceExecutor:
             turned = _rotate_xy(above, -yaw)                 # where the tool is once the base is back at 0
             with self.planner.at_yaw(0.0):
                 carry = self._plan_carry(arm, q_above, turned, plan.yaw + flip - yaw, box, hang, length,
-                                         perceived.estimate.height, unfold)
+                                         perceived.estimate.height, unfold, _footprint(perceived.estimate, plan))
             if carry is None:
                 continue
             over_box, lower, slot, torso, home = carry
@@ -576,9 +576,11 @@ class PickPlaceExecutor:
             shapes.append((xy, float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))))
         return shapes
 
-    def _plan_carry(self, arm, q_start, above, yaw, box, hang, length, height, unfold, budget=8):
+    def _plan_carry(self, arm, q_start, above, yaw, box, hang, length, height, unfold, footprint, budget=8):
         """From above the object (base at yaw 0, torso down) to a free slot of the dropbox and down into it, and
-        back to the ready pose: (carry, lower, (slot offset, half length, height), torso lift, home), or None.
+        back to the ready pose: (carry, lower, slot, torso lift, home), or None. footprint: the held object's
+        (half along, half across) the box when the fingers close across it; slot: what it leaves in the box
+        (along, across, half along, half across, height: placement.drop_slots).
 
         Carry routes are ranked by the height the held object must be carried at to pass over everything the map
         shows along them (and the rim) with CARRY_CLEARANCE_M to spare, then by length: straight up to that height,
@@ -589,17 +591,19 @@ class PickPlaceExecutor:
         yaw_box = G.wrap_half_turn(box.long_yaw + math.pi / 2)  # fingers closing across the box
         radius = 0.5 * length
         options = []
-        slots = drop_slots(self._placed[key], length / 2, SLOT_RANGE, box.inner_half_long())[:6]
-        for rank, (offset, under_top) in enumerate(slots):
-            drop = box.point_at(offset)
+        half_along, half_across = footprint
+        slots = drop_slots(self._placed[key], half_along, half_across, SLOT_RANGE, box.inner_half_long(),
+                           box.inner_half_short(), min_apart_m=0.03)[:6]
+        for rank, (offset, side, under_top) in enumerate(slots):
+            drop = box.point_at(offset, side)
             for xy, route_length in self._route_shapes(arm, above[:2], drop):
                 top = self._heights.sweep_top(xy[:-1], radius)
                 carry_z = max(above[2], box.rim_z + CARRY_CLEARANCE_M + hang, top + CARRY_CLEARANCE_M + hang)
-                options.append((rank, round(carry_z, 2), route_length, offset, under_top, xy, carry_z))
+                options.append((rank, round(carry_z, 2), route_length, (offset, side), under_top, xy, carry_z))
         options.sort(key=lambda o: o[:3])                # the best slot first, then the lowest carry, the shortest
         options = [o[3:] for o in options]
         tries, torso_ok, reach = 0, {0.0: True}, {}
-        for offset, under_top, xy, carry_z in options:
+        for (offset, side), under_top, xy, carry_z in options:
             self.planner.check_deadline("planning the carry to the dropbox")
             torso = self._torso_for(carry_z)
             if torso is None:
@@ -623,7 +627,8 @@ class PickPlaceExecutor:
                     turn = math.remainder(drop_yaw - yaw, 2 * math.pi)
                     poses = [(w, G.closing_yaw_orientation(yaw + turn * i / max(len(path) - 1, 1)))
                              for i, w in enumerate(path)]
-                    end = (round(offset, 2), round(carry_z, 2), round(drop_yaw % math.pi, 2), torso)
+                    end = (round(offset, 2), round(side, 2), round(carry_z, 2), round(drop_yaw % math.pi, 2),
+                           torso)
                     if end not in reach:                 # cheap first: can the arm be over the box at all?
                         reach[end] = self.planner.ik_from(arm, q_start, over, poses[-1][1], random_seeds=20)
                     if reach[end] is None:
@@ -658,8 +663,10 @@ class PickPlaceExecutor:
                     if home is None:
                         self._why["home"] += 1
                         continue
-                    # what it leaves in the box: its footprint there and the top of it (on whatever was under it)
-                    return chain, lowered, (offset, length / 2, under_top + height), torso, home
+                    # what it leaves in the box: its footprint there (either way round when not let go across
+                    # the box) and the top of it (on whatever was under it)
+                    sides = footprint if drop_yaw != yaw else (max(footprint),) * 2
+                    return chain, lowered, (offset, side, *sides, under_top + height), torso, home
         return None
 
     def _joint_carry(self, arm, q_start, q_over, hang, radius, max_tilt_rad=0.5, step_rad=0.05):
@@ -983,6 +990,14 @@ def _solid_to_table(cmap, table_z, leaf_m=0.02):
         levels = np.arange(z - leaf_m, table_z + 0.5 * leaf_m, -leaf_m)
         fill.append(np.column_stack([np.full(len(levels), x), np.full(len(levels), y), levels]))
     return np.vstack([cmap] + fill) if fill else cmap
+
+
+def _footprint(estimate, grasp):
+    """(half along, half across) a dropbox of the object held by `grasp` when its fingers close across the box:
+    its extent across the fingers goes across the box."""
+    across, along, _ = G.extents_along(estimate.points[:, :2], grasp.yaw) if len(estimate.points) else (
+        grasp.expected_width, estimate.length, None)
+    return 0.5 * float(along), 0.5 * float(across)
 
 
 def _minus(value, offset):
