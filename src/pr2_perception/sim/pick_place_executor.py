@@ -592,8 +592,11 @@ class PickPlaceExecutor:
         radius = 0.5 * length
         options = []
         half_along, half_across = footprint
-        slots = drop_slots(self._placed[key], half_along, half_across, SLOT_RANGE, box.inner_half_long(),
-                           box.inner_half_short(), min_apart_m=0.03)[:6]
+        ranked = drop_slots(self._placed[key], half_along, half_across, SLOT_RANGE, box.inner_half_long(),
+                            box.inner_half_short(), min_apart_m=0.03)
+        # the best six, then the best on the centre line (the easiest reach: in the challenge world's boxes the
+        # best six were all out of reach)
+        slots = list(dict.fromkeys(ranked[:6] + [s for s in ranked if s[1] == 0.0][:6]))
         for rank, (offset, side, under_top) in enumerate(slots):
             drop = box.point_at(offset, side)
             for xy, route_length in self._route_shapes(arm, above[:2], drop):
@@ -602,7 +605,7 @@ class PickPlaceExecutor:
                 options.append((rank, round(carry_z, 2), route_length, (offset, side), under_top, xy, carry_z))
         options.sort(key=lambda o: o[:3])                # the best slot first, then the lowest carry, the shortest
         options = [o[3:] for o in options]
-        tries, torso_ok, reach = 0, {0.0: True}, {}
+        tries, torso_ok, reach, out_of_reach = 0, {0.0: True}, {}, set()
         for (offset, side), under_top, xy, carry_z in options:
             self.planner.check_deadline("planning the carry to the dropbox")
             torso = self._torso_for(carry_z)
@@ -629,8 +632,15 @@ class PickPlaceExecutor:
                              for i, w in enumerate(path)]
                     end = (round(offset, 2), round(side, 2), round(carry_z, 2), round(drop_yaw % math.pi, 2),
                            torso)
+                    slot_key = end[:2] + end[3:]
                     if end not in reach:                 # cheap first: can the arm be over the box at all?
-                        reach[end] = self.planner.ik_from(arm, q_start, over, poses[-1][1], random_seeds=20)
+                        # not where it was not at a lower carry (options come lowest first; higher is further
+                        # from the shoulder): with slots in two dimensions, retrying each at every height had
+                        # cost 360 failed IK searches and a 40 s budget in the challenge world
+                        reach[end] = None if slot_key in out_of_reach or not self._within_reach(arm, over) else \
+                            self.planner.ik_from(arm, q_start, over, poses[-1][1], random_seeds=20)
+                        if reach[end] is None:
+                            out_of_reach.add(slot_key)
                     if reach[end] is None:
                         self._why["over the box out of reach"] += 1
                         continue
