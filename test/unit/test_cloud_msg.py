@@ -7,7 +7,8 @@ sensor_msgs_msg = pytest.importorskip("sensor_msgs.msg", reason="sensor_msgs (RO
 PointCloud2, PointField = sensor_msgs_msg.PointCloud2, sensor_msgs_msg.PointField
 
 from pr2_perception.perception.cloud import (  # noqa: E402
-    CloudFormatError, array_to_cloud_msg, cloud_msg_to_array, make_points, pack_rgb, unpack_rgb,
+    CloudFormatError, PointColumns, array_to_cloud_msg, cloud_msg_columns, cloud_msg_to_array, make_points, pack_rgb,
+    unpack_rgb,
 )
 
 PAD = 0xAB  # filler for padding bytes: must never be read as data
@@ -25,17 +26,17 @@ def _random_points(n, seed):
 
 
 def _hand_built(points_xyz, colors, width, height, rgb_datatype=PointField.FLOAT32, rgb_name="rgb",
-                point_step=32, row_pad=8, bigendian=False, with_rgb=True, drop_field=None):
-    """A PointCloud2 laid out by hand: x,y,z float32 at 0/4/8, 4 pad bytes, colour at 16, point_step bytes per
-    point, and row_pad extra bytes after each row; every padding byte is PAD."""
+                point_step=32, row_pad=8, bigendian=False, with_rgb=True, drop_field=None, rgb_offset=16):
+    """A PointCloud2 laid out by hand: x,y,z float32 at 0/4/8, 4 pad bytes, colour at rgb_offset (16), point_step
+    bytes per point, and row_pad extra bytes after each row; every padding byte is PAD."""
     order = ">" if bigendian else "<"
     names, formats, offsets = ["x", "y", "z"], [order + "f4"] * 3, [0, 4, 8]
     fields = [PointField(name=n, offset=o, datatype=PointField.FLOAT32, count=1) for n, o in zip("xyz", (0, 4, 8))]
     if with_rgb:
         names.append(rgb_name)
         formats.append(order + ("f4" if rgb_datatype == PointField.FLOAT32 else "u4"))
-        offsets.append(16)
-        fields.append(PointField(name=rgb_name, offset=16, datatype=rgb_datatype, count=1))
+        offsets.append(rgb_offset)
+        fields.append(PointField(name=rgb_name, offset=rgb_offset, datatype=rgb_datatype, count=1))
     dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step})
     row_step = width * point_step + row_pad
     buf = np.full((height, row_step), PAD, dtype=np.uint8)
@@ -204,3 +205,28 @@ def test_unknown_datatype_raises():
     msg.fields[3].datatype = 99
     with pytest.raises(CloudFormatError, match="datatype"):
         cloud_msg_to_array(msg)
+
+
+def _rows_by_columns(columns, index):
+    return PointColumns(columns.x, columns.y, columns.z, columns.rgb).rows(index)
+
+
+@pytest.mark.parametrize("datatype", [PointField.FLOAT32, PointField.UINT32], ids=["float32-rgb", "uint32-rgb"])
+def test_packed_messages_take_whole_rows_with_the_same_result(datatype):
+    """x, y, z, rgb at 0/4/8/12 of a 16-byte point: rows() takes them as one (N,4) view of the buffer, bit for bit
+    what gathering the columns gives; any other layout (padding, big-endian, no colour) has no such view."""
+    points, rgb = _random_points(50, 8)
+    points[3, :3] = np.nan
+    packed = _hand_built(points[:, :3], rgb, width=50, height=1, rgb_datatype=datatype, point_step=16, row_pad=0,
+                         rgb_offset=12)
+    columns = cloud_msg_columns(packed)
+    assert columns.block is not None
+    index = np.array([0, 3, 49, 7, 7])
+    np.testing.assert_array_equal(_bits(columns.rows(index)), _bits(_rows_by_columns(columns, index)))
+    np.testing.assert_array_equal(_bits(columns.rows()), _bits(points))
+    for other in (_hand_built(points[:, :3], rgb, width=50, height=1),
+                  _hand_built(points[:, :3], rgb, width=50, height=1, point_step=16, row_pad=0, with_rgb=False),
+                  _hand_built(points[:, :3], rgb, width=25, height=2, bigendian=True)):
+        columns = cloud_msg_columns(other)
+        assert columns.block is None
+        np.testing.assert_array_equal(columns.rows(index)[:, :3], points[index, :3])

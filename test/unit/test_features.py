@@ -19,7 +19,8 @@ from pr2_perception.head_camera import HEAD_CAMERA_XYZ
 from pr2_perception.perception.config import ConfigError
 from pr2_perception.perception.features import (
     SHAPE_FEATURES, FeatureConfig, FeatureExtractor, compute_color_histograms,
-    compute_normal_histograms, compute_shape_features, extract_features, feature_names, get_normals,
+    compute_normal_histograms, compute_shape_features, extract_features, extract_features_of_clusters,
+    feature_names, get_normals,
 )
 from pr2_perception.perception.pipeline import PerceptionPipeline
 from pr2_perception.sim.synthetic import Box, render_tabletop
@@ -256,6 +257,21 @@ def test_extract_features_of_degenerate_clusters(backend):
                                   extract_features(with_nan_row[:-1], config, backend))
     with pytest.raises(ValueError, match="cluster"):
         extract_features(np.zeros((5, 7)), config, backend)
+
+
+def test_features_of_many_clusters_are_each_ones_features(backend, pipeline_clusters):
+    """One pass over a frame's clusters gives, row by row, what each cluster gives alone: no histogram bin or normal
+    neighbourhood is shared between clusters, even two of them touching or a colourless one among them."""
+    config = FeatureConfig(include_shape=True)
+    clusters = list(pipeline_clusters) + [
+        np.empty((0, 4), np.float32), pipeline_clusters[0][:, :3], make_points([[0.6, 0, 0.8]], [[10, 20, 30]]),
+        pipeline_clusters[1] + np.array([0.01, 0, 0, 0], np.float32)]    # overlapping cluster 1 in space
+    many = extract_features_of_clusters(clusters, config, backend)
+    assert many.shape == (len(clusters), 198)
+    for row, cluster in zip(many, clusters):
+        np.testing.assert_array_equal(row, extract_features(cluster, config, backend))
+    assert not many[len(pipeline_clusters) + 1, :96].any()              # xyz only: no colour
+    assert extract_features_of_clusters([], config, backend).shape == (0, 198)
 
 
 def test_features_do_not_depend_on_point_order(backend, pipeline_clusters):

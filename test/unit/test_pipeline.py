@@ -273,6 +273,8 @@ def test_passthrough_limits_are_inclusive_and_drop_nan(first):
     pts[:4, 2] = edges
     pts[:4, 1] = 0.0
     pts[4] = [np.nan, 0.0, 0.8]
+    pts[5] = [np.inf, 0.0, 0.8]     # x has no limit: still checked for finiteness
+    pts[6] = [0.5, -np.inf, 0.8]
     order = ["passthrough", "voxel_grid"] if first else ["voxel_grid", "passthrough"]
     config = PipelineConfig(filter_order=order, voxel_grid=VoxelGridConfig(enabled=False))
     result = PerceptionPipeline(config, backend="auto").run(pts)
@@ -280,7 +282,18 @@ def test_passthrough_limits_are_inclusive_and_drop_nan(first):
     expected = np.flatnonzero(np.isfinite(pts).all(axis=1) & (pts[:, 2] >= np.float32(0.6))
                               & (pts[:, 2] <= np.float32(1.1)) & (pts[:, 1] >= -0.5) & (pts[:, 1] <= 0.5))
     np.testing.assert_array_equal(np.sort(kept), expected)
-    assert {1, 2} <= set(kept.tolist()) and not {0, 3, 4} & set(kept.tolist())
+    assert {1, 2} <= set(kept.tolist()) and not {0, 3, 4, 5, 6} & set(kept.tolist())
+
+
+def test_percentile_is_numpys():
+    from pr2_perception.perception.pipeline import percentile
+    rng = np.random.default_rng(2)
+    for n in (1, 2, 3, 7, 50, 888):
+        values = rng.normal(size=n)
+        for q in (0, 2, 50, 98, 100):
+            assert percentile(values, q) == pytest.approx(np.percentile(values, q), rel=0, abs=1e-12)
+    with pytest.raises(ValueError):
+        percentile(np.empty(0), 50)
 
 
 def test_clusters_that_cannot_be_objects_are_dropped():

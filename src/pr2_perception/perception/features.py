@@ -21,7 +21,7 @@ from ..head_camera import HEAD_CAMERA_XYZ
 from ..validation import Checked, require, spec
 from ..yaml_file import read_yaml
 from .backends import get_backend
-from .cloud import rgb_to_hsv, unpack_rgb
+from .cloud import make_points, rgb_to_hsv, unpack_rgb
 from .config import ConfigError
 
 COLOR_RANGE = (0.0, 256.0)
@@ -73,19 +73,31 @@ class FeatureConfig(Checked):
             raise ConfigError(f"feature config {path}: {exc}") from None
 
 
-def _normalised_histograms(values, bins, value_range):
-    """(N,C) values -> (C*bins,) float64: one histogram per column, concatenated, divided by the total count.
+def _normalised_histograms(values, bins, value_range, groups=None, n_groups=1):
+    """(N,C) values -> (n_groups, C*bins) float64: per group (groups: (N,) int, None: all in group 0), one
+    histogram per column, concatenated, divided by the group's total count.
 
     np.histogram per column apart from the edge tolerance (module docstring); out-of-range values (a float32 normal
-    component of 1.0000001) are clipped into the end bins instead of dropped. No values: all zeros, never NaN.
+    component of 1.0000001) are clipped into the end bins instead of dropped. A group without values: all zeros,
+    never NaN. One bincount covers every group and column.
     """
     lo, hi = value_range
-    n, channels = values.shape
+    channels = values.shape[1]
     idx = np.floor((values - lo) * (bins / (hi - lo)) + EDGE_TOLERANCE_BINS).astype(np.int64)
     np.clip(idx, 0, bins - 1, out=idx)
-    idx += np.arange(channels, dtype=np.int64) * bins  # one bincount for all channels
-    counts = np.bincount(idx.ravel(), minlength=channels * bins).astype(np.float64)
-    return counts / counts.sum() if n else counts
+    idx += np.arange(channels, dtype=np.int64) * bins
+    if groups is not None:
+        idx += (np.asarray(groups, dtype=np.int64) * (channels * bins))[:, None]
+    width = channels * bins
+    counts = np.bincount(idx.ravel(), minlength=n_groups * width).astype(np.float64).reshape(n_groups, width)
+    totals = counts.sum(axis=1, keepdims=True)
+    return np.divide(counts, totals, out=counts, where=totals > 0)
+
+
+def _colour_values(packed, using_hsv):
+    """Packed float32 colours (NaN: unknown, dropped by the caller) -> (N,3) HSV*255 or RGB 0-255."""
+    rgb = unpack_rgb(packed)
+    return rgb_to_hsv(rgb) * 255.0 if using_hsv else rgb.astype(np.float64)
 
 
 def compute_color_histograms(points, using_hsv=True, bins=32):
@@ -98,15 +110,13 @@ def compute_color_histograms(points, using_hsv=True, bins=32):
     if points.ndim != 2 or points.shape[1] < 4:
         return np.zeros(3 * bins)
     packed = np.ascontiguousarray(points[:, 3], dtype=np.float32)
-    rgb = unpack_rgb(packed[~np.isnan(packed)])
-    values = rgb_to_hsv(rgb) * 255.0 if using_hsv else rgb.astype(np.float64)
-    return _normalised_histograms(values, bins, COLOR_RANGE)
+    return _normalised_histograms(_colour_values(packed[~np.isnan(packed)], using_hsv), bins, COLOR_RANGE)[0]
 
 
 def compute_normal_histograms(normals, bins=32):
     """(N,3) unit normals -> (3*bins,) float64: x, y, z histograms over (-1, 1). NaN normals are ignored."""
     normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-    return _normalised_histograms(normals[~np.isnan(normals).any(axis=1)], bins, NORMAL_RANGE)
+    return _normalised_histograms(normals[~np.isnan(normals).any(axis=1)], bins, NORMAL_RANGE)[0]
 
 
 def get_normals(points, backend="auto", radius_m=0.03, max_nn=0, viewpoint=HEAD_CAMERA_XYZ):
@@ -138,19 +148,40 @@ def compute_shape_features(points):
 def extract_features(points, config=None, backend="auto"):
     """(F,) float64 features of ONE cluster, (M,4) [x, y, z, rgb]: colour histograms, normal histograms and, when
     config.include_shape, compute_shape_features. Rows with a non-finite x, y or z are dropped first."""
+    return extract_features_of_clusters([points], config, backend)[0]
+
+
+def extract_features_of_clusters(clusters, config=None, backend="auto"):
+    """(K,F) float64: extract_features of each of K clusters, the histograms of all of them in one pass (a frame's
+    clusters cost 2 ms less than one at a time: measured, bench/callback_bench.py). Normals are estimated per
+    cluster, so no neighbourhood reaches into another cluster."""
     config = config or FeatureConfig()
+    backend = get_backend(backend)
+    clouds = [_checked_cluster(points) for points in clusters]
+    if not clouds:
+        return np.empty((0, config.n_features))
+    owner = np.repeat(np.arange(len(clouds)), [len(c) for c in clouds])
+    stacked = np.concatenate(clouds)
+    packed = stacked[:, 3]
+    coloured = ~np.isnan(packed)
+    parts = [_normalised_histograms(_colour_values(packed[coloured], config.using_hsv), config.color_bins,
+                                    COLOR_RANGE, owner[coloured], len(clouds))]
+    normals = np.concatenate([backend.estimate_normals(c, config.normal_radius_m, config.normal_max_nn,
+                                                       config.viewpoint) if len(c) else np.empty((0, 3), np.float32)
+                              for c in clouds]).astype(np.float64)
+    valid = ~np.isnan(normals).any(axis=1)
+    parts.append(_normalised_histograms(normals[valid], config.normal_bins, NORMAL_RANGE, owner[valid], len(clouds)))
+    if config.include_shape:
+        parts.append(np.array([compute_shape_features(c) for c in clouds]).reshape(len(clouds), -1))
+    return np.hstack(parts)
+
+
+def _checked_cluster(points):
     points = np.asarray(points, dtype=np.float32)
     if points.ndim != 2 or points.shape[1] not in (3, 4):
         raise ValueError(f"a cluster must be an (M,3) or (M,4) array [x, y, z, rgb], got shape {points.shape}")
     points = points[np.isfinite(points[:, :3]).all(axis=1)]
-    parts = [compute_color_histograms(points, config.using_hsv, config.color_bins)]
-    normals = (get_backend(backend).estimate_normals(points, config.normal_radius_m, config.normal_max_nn,
-                                                     config.viewpoint)
-               if len(points) else np.empty((0, 3), dtype=np.float32))
-    parts.append(compute_normal_histograms(normals, config.normal_bins))
-    if config.include_shape:
-        parts.append(compute_shape_features(points))
-    return np.concatenate(parts)
+    return points if points.shape[1] == 4 else make_points(points)   # (M,3): colour unknown
 
 
 def feature_names(config):
@@ -203,8 +234,7 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         if isinstance(X, np.ndarray) and X.ndim == 2:
             raise ValueError("X is a single 2-D array: pass a sequence of clusters, e.g. [cloud] for one cluster")
         config, backend = self.config, get_backend(self.backend)  # cheap; keeps transform() valid unfitted
-        rows = [extract_features(cloud, config, backend) for cloud in X]
-        return np.vstack(rows) if rows else np.empty((0, config.n_features))
+        return extract_features_of_clusters(list(X), config, backend)
 
     def get_feature_names_out(self, input_features=None):
         return np.asarray(feature_names(self.config), dtype=object)

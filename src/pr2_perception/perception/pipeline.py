@@ -140,7 +140,8 @@ class PerceptionPipeline:
     def _crop(columns, limits):
         """Indices of the finite points within every limit. Each limit is tested only on the points the previous
         ones kept (a message's columns are strided views: a comparison over all of them costs 15x a contiguous
-        one, measured), and NaN fails every comparison, so finiteness is checked only on what is left."""
+        one, measured), and NaN fails every comparison, so finiteness is checked only on what is left, and only
+        on the axes no finite limit tested."""
         index = None
         for limit in limits:
             values = columns.axis(limit.axis)
@@ -150,7 +151,11 @@ class PerceptionPipeline:
             index = np.flatnonzero(inside) if index is None else index[inside]
         if index is None:
             return np.flatnonzero(columns.finite())
-        finite = np.isfinite(columns.x[index]) & np.isfinite(columns.y[index]) & np.isfinite(columns.z[index])
+        bounded = {limit.axis for limit in limits if np.isfinite(limit.min_m) and np.isfinite(limit.max_m)}
+        unchecked = [axis for axis in "xyz" if axis not in bounded]
+        finite = np.ones(len(index), dtype=bool)
+        for axis in unchecked:
+            finite &= np.isfinite(columns.axis(axis)[index])
         return index if finite.all() else index[finite]
 
     # --- filter stages: (cloud (n,4) float32, source (n,) int64) -> (cloud, source, new index of each old point
@@ -248,7 +253,7 @@ class PerceptionPipeline:
             up = plane if plane[2] >= 0 else -plane
             if up[2] < np.cos(np.radians(15)):
                 continue
-            bottom = float(np.percentile(xyz @ up[:3] + up[3], 2))
+            bottom = percentile(xyz @ up[:3] + up[3], 2)
             if -0.02 <= bottom < gap:
                 best, gap = plane, bottom
         return best
@@ -265,7 +270,7 @@ class PerceptionPipeline:
             why = None
             if plane is not None:
                 up = plane if plane[2] >= 0 else -plane               # heights above the table, not below it
-                top = float(np.percentile(objects[idx, :3].astype(np.float64) @ up[:3] + up[3], 98))
+                top = percentile(objects[idx, :3].astype(np.float64) @ up[:3] + up[3], 98)
                 if top < cfg.min_height_m:
                     why = f"too flat: its top is {top * 1000:.0f} mm above the table plane"
             if why is None and cfg.min_thickness_m > 0:
@@ -283,6 +288,20 @@ class PerceptionPipeline:
             else:
                 dropped.append((why, len(idx)))
         return kept, kept_supports, dropped
+
+
+def percentile(values, q):
+    """np.percentile(values, q) of a 1-D array for one q (its default linear interpolation, equal to the last few
+    bits) without its Python overhead: 0.1 ms a call against 10 us, and the pipeline calls it per cluster."""
+    n = len(values)
+    if n == 0:
+        raise ValueError("percentile of an empty array")
+    position = (q / 100) * (n - 1)
+    below = int(np.floor(position))
+    above = min(below + 1, n - 1)
+    ordered = np.partition(values, (below, above))
+    a, b = float(ordered[below]), float(ordered[above])
+    return a + (b - a) * (position - below)
 
 
 def _thickness(xyz):

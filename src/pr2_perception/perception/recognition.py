@@ -10,7 +10,7 @@ import numpy as np
 from ..labels import UNKNOWN_LABEL
 from .classifier import ObjectClassifier
 from .config import PipelineConfig
-from .features import extract_features
+from .features import extract_features_of_clusters
 from .model_file import load_model
 from .pipeline import PerceptionPipeline, PipelineResult
 from .splitting import ClusterSplitter
@@ -64,8 +64,7 @@ class ObjectRecognizer:
             recognition.timings["total"] = time.perf_counter() - started
             return recognition
         tick = time.perf_counter()
-        features = np.array([extract_features(c, self.classifier.features_, pipeline.backend)
-                             for c in result.clusters])
+        features = extract_features_of_clusters(result.clusters, self.classifier.features_, pipeline.backend)
         recognition.timings["features"] = time.perf_counter() - tick
         tick = time.perf_counter()
         labels, confidence = self.classifier.predict_with_confidence(features, self.min_confidence,

@@ -40,7 +40,7 @@ from scipy.spatial import cKDTree
 from ..labels import UNKNOWN_LABEL
 from .cloud import rgb_to_hsv, unpack_rgb
 from .clustering import euclidean_clusters
-from .features import extract_features, get_normals
+from .features import extract_features_of_clusters, get_normals
 from .voxels import downsample
 
 
@@ -209,7 +209,8 @@ class ClusterSplitter:
                 kept.append((cloud, np.sort(part_rows)))
         if not kept:
             return []
-        features = np.array([extract_features(c, self.classifier.features_, self.pipeline.backend) for c, _ in kept])
+        features = extract_features_of_clusters([c for c, _ in kept], self.classifier.features_,
+                                                self.pipeline.backend)
         labels, confidence = self.classifier.predict_with_confidence(features, self.min_confidence, reject_novel=True)
         larger = self.classifier.larger_than_trained(features, labels, self.config.splitting.larger_margin_m)
         return [Part(str(label), float(conf), cloud, part_rows, bool(big))

@@ -2,8 +2,8 @@
 
 One implementation for every backend, because it is the cheapest stage to write well: a point's voxel is PCL's,
 floor(p * (1/leaf)) in float32, and the voxels come out in PCL's order (by z, then y, then x cell), so results do
-not depend on the library. With a dense key over the occupied box of cells, one bincount replaces the sort a
-library's hash map or np.unique would need (measured: bench/callback_bench.py).
+not depend on the library. With a dense key over the occupied box of cells, one scatter into a table of cells
+replaces the sort a library's hash map or np.unique would need (measured: bench/callback_bench.py).
 """
 from dataclasses import dataclass
 
@@ -40,7 +40,9 @@ def voxel_index(cell_columns):
     key = ((cz - lo[2]) * span[1] + (cy - lo[1])) * span[0] + (cx - lo[0])
     n_cells = span[0] * span[1] * span[2]
     if n_cells <= DENSE_CELLS_PER_POINT * n:
-        occupied = np.flatnonzero(np.bincount(key, minlength=n_cells))
+        is_occupied = np.zeros(n_cells, dtype=bool)
+        is_occupied[key] = True                      # a bool scatter: 8x cheaper to scan than a bincount's int64s
+        occupied = np.flatnonzero(is_occupied)
         slot = np.empty(n_cells, dtype=np.int64)
         slot[occupied] = np.arange(len(occupied))   # occupied cell -> its voxel number, in key order
         return slot[key], len(occupied)
