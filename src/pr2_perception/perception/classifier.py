@@ -174,8 +174,10 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
         """
         self._require_fitted()
         X = self._checked_features(X)
-        labels = self.pipeline_.predict(X).astype(object)
-        proba = self.pipeline_.predict_proba(X)
+        mapped = self.pipeline_[:-1].transform(X)        # the scaling once for both (as Pipeline.predict does)
+        svc = self.pipeline_[-1]
+        labels = svc.predict(mapped).astype(object)
+        proba = svc.predict_proba(mapped)
         column = np.searchsorted(self.classes_, labels.astype(str))
         confidence = proba[np.arange(len(X)), column] if len(X) else np.empty(0)
         if reject_novel and len(X):

@@ -134,15 +134,29 @@ def compute_shape_features(points):
     objects of similar colour and shape but different size (the seed's "future work"); these can. Only the visible
     side is measured, so the values describe one view. Fewer than 2 points: zeros.
     """
-    xyz = np.asarray(points)[:, :3].astype(np.float64)
-    if len(xyz) < 2:
-        return np.zeros(len(SHAPE_FEATURES))
-    centred = xyz - xyz.mean(axis=0)
-    eigenvalues, axes = np.linalg.eigh(centred.T @ centred / len(xyz))  # ascending
-    projected = centred @ axes
-    extents = np.sort(projected.max(axis=0) - projected.min(axis=0))[::-1]
-    spread = np.sqrt(np.maximum(eigenvalues[::-1], 0.0))
-    return np.concatenate([extents, spread])
+    return _shape_features_of_clusters([np.asarray(points)])[0]
+
+
+def _shape_features_of_clusters(clouds):
+    """(K,6) compute_shape_features of K clouds, every step one numpy call over all of them (segments summed by
+    reduceat), so a frame's clusters cost one cluster's overhead."""
+    out = np.zeros((len(clouds), len(SHAPE_FEATURES)))
+    used = [k for k, cloud in enumerate(clouds) if len(cloud) >= 2]
+    if not used:
+        return out
+    sizes = np.array([len(clouds[k]) for k in used])
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    group = np.repeat(np.arange(len(used)), sizes)
+    xyz = np.concatenate([clouds[k][:, :3] for k in used]).astype(np.float64)
+    centred = xyz - (np.add.reduceat(xyz, starts, axis=0) / sizes[:, None])[group]
+    products = (centred[:, :, None] * centred[:, None, :]).reshape(-1, 9)
+    covariances = np.add.reduceat(products, starts, axis=0).reshape(-1, 3, 3) / sizes[:, None, None]
+    eigenvalues, axes = np.linalg.eigh(covariances)                      # ascending
+    projected = np.einsum("ni,nij->nj", centred, axes[group])
+    extents = np.maximum.reduceat(projected, starts, axis=0) - np.minimum.reduceat(projected, starts, axis=0)
+    out[used, :3] = -np.sort(-extents, axis=1)                            # largest first
+    out[used, 3:] = np.sqrt(np.maximum(eigenvalues[:, ::-1], 0.0))
+    return out
 
 
 def extract_features(points, config=None, backend="auto"):
@@ -172,7 +186,7 @@ def extract_features_of_clusters(clusters, config=None, backend="auto"):
     valid = ~np.isnan(normals).any(axis=1)
     parts.append(_normalised_histograms(normals[valid], config.normal_bins, NORMAL_RANGE, owner[valid], len(clouds)))
     if config.include_shape:
-        parts.append(np.array([compute_shape_features(c) for c in clouds]).reshape(len(clouds), -1))
+        parts.append(_shape_features_of_clusters(clouds))
     return np.hstack(parts)
 
 
