@@ -217,6 +217,9 @@ class PerceptionNode:
     def _publish(self, header, recognition):
         stamp, frame = header.stamp, header.frame_id
         result = recognition.pipeline
+        markers, detected = result_messages(recognition, frame, stamp)
+        self.detected_pub.publish(detected)   # the result first; markers and stage clouds are for RViz
+        self.marker_pub.publish(markers)
         for stage, pub in self.stage_pubs.items():
             if stage == "cluster":
                 continue
@@ -228,10 +231,6 @@ class PerceptionNode:
                                 [len(c) for c in result.clusters], axis=0)
             coloured = make_points(np.vstack(result.clusters)[:, :3], colours)
             self.stage_pubs["cluster"].publish(array_to_cloud_msg(coloured, frame, stamp))
-
-        markers, detected = result_messages(recognition, frame, stamp)
-        self.marker_pub.publish(markers)
-        self.detected_pub.publish(detected)
         rospy.loginfo_throttle(self.config.warn_period_s, "perception_node: detected %d objects: %s (%.0f ms)",
                                len(recognition.objects), recognition.labels,
                                recognition.timings.get("total", 0.0) * 1000)
