@@ -6,6 +6,7 @@ the worker converts it, runs recognition (pipeline + classifier), publishes each
 stable and, with ~execute, calls pick_place_routine. A bad cloud costs a rate-limited warning, never the node.
 """
 import dataclasses
+import gc
 import os
 import sys
 import threading
@@ -278,6 +279,9 @@ def main(argv=None):
     except (InputError, ClassifierError, OSError) as exc:
         rospy.logfatal(f"perception_node: cannot start: {exc}")
         return 1
+    # what start-up loaded (libraries, the model) lives as long as the node: out of the collector's scans, whose
+    # pauses would otherwise land on some clouds' latency
+    gc.freeze()
     node.start()
     rospy.spin()
     return 0
