@@ -56,3 +56,32 @@ def test_a_cloud_without_colour_gives_no_confident_label(trained):
     rec = ObjectRecognizer(pipe, clf, min_confidence=0.0).recognize(frame.points[:, :3])
     assert len(rec.objects) == len(frame.objects)
     assert set(rec.labels) == {"unknown"} and all(o.confidence == 0.0 for o in rec.objects)
+
+
+class _JoinsAnything:
+    """A splitter whose classifier would accept any two clusters as one object of the named one's label."""
+
+    def neighbours(self, cluster, others):
+        return list(range(len(others)))
+
+    def joined(self, full_a, full_b, label):
+        from pr2_perception.perception.splitting import Part
+        both = np.concatenate([full_a, full_b])
+        return Part(label, 0.9, both, np.arange(len(both)))
+
+
+def _object(label, vote, x):
+    from pr2_perception.perception.recognition import _recognized
+    cloud = np.array([[x, 0.0, 0.7, 0.0], [x + 0.01, 0.0, 0.7, 0.0]], dtype=np.float32)
+    return _recognized(label, 0.0 if label == "unknown" else 0.9, cloud, cloud, np.arange(2), vote=vote)
+
+
+def test_an_unknown_cluster_joins_a_neighbour_only_when_voted_its_label():
+    """A piece the SVM itself voted `book` (too unsure to name) is a piece of the book beside it and joins it; one
+    voted `glue` is another object seen too little, and stays apart, whatever the join would say."""
+    from pr2_perception.perception.recognition import _fragments_joined
+    book = _object("book", "book", 0.5)
+    joined = _fragments_joined([book, _object("unknown", "book", 0.55)], _JoinsAnything())
+    assert [(o.label, len(o.full_cluster)) for o in joined] == [("book", 4)]
+    apart = _fragments_joined([book, _object("unknown", "glue", 0.55)], _JoinsAnything())
+    assert [(o.label, len(o.full_cluster)) for o in apart] == [("book", 2), ("unknown", 2)]

@@ -25,6 +25,7 @@ class RecognizedObject:
     centroid: tuple             # mean x, y, z of full_cluster, plain floats (the pick position)
     members: np.ndarray = None  # (M',) index of each full_cluster point in the cloud given to recognize()
     split: bool = False         # a part of a cluster the splitter separated (see splitting.py)
+    vote: str = None            # the SVM's own label before the confidence threshold and novelty (None: a part)
 
 
 @dataclass
@@ -67,8 +68,8 @@ class ObjectRecognizer:
         features = extract_features_of_clusters(result.clusters, self.classifier.features_, pipeline.backend)
         recognition.timings["features"] = time.perf_counter() - tick
         tick = time.perf_counter()
-        labels, confidence = self.classifier.predict_with_confidence(features, self.min_confidence,
-                                                                     reject_novel=True)
+        labels, confidence, votes = self.classifier.predict_with_confidence(features, self.min_confidence,
+                                                                            reject_novel=True, return_votes=True)
         # a cluster without colour (a depth-only cloud, a colour field the node could not read) cannot be told
         # apart by a model trained on colour: unknown, never a confident guess from its shape alone
         colourless = np.array([not np.isfinite(c[:, 3]).any() for c in result.clusters])
@@ -77,13 +78,14 @@ class ObjectRecognizer:
         recognition.timings["classify"] = time.perf_counter() - tick
         tick = time.perf_counter()
         splitter = ClusterSplitter(pipeline, self.classifier, self.min_confidence)
-        for label, conf, cluster, full, members, plane, is_colourless, is_larger in zip(
-                labels, confidence, result.clusters, result.full_clusters, result.cluster_members,
+        for label, conf, vote, cluster, full, members, plane, is_colourless, is_larger in zip(
+                labels, confidence, votes, result.clusters, result.full_clusters, result.cluster_members,
                 result.cluster_planes, colourless, larger):
             tried = not is_colourless and splitter.should_try(label, conf, len(cluster), is_larger)
             parts = splitter.split(full, plane, cuts=label == UNKNOWN_LABEL or is_larger) if tried else None
             if parts is None:
-                recognition.objects.append(_recognized(str(label), float(conf), cluster, full, members))
+                recognition.objects.append(_recognized(str(label), float(conf), cluster, full, members,
+                                                       vote=None if is_colourless else str(vote)))
                 continue
             for part in parts:
                 recognition.objects.append(_recognized(part.label, part.confidence, part.cluster, full[part.rows],
@@ -96,11 +98,16 @@ class ObjectRecognizer:
 
 def _fragments_joined(objects, splitter):
     """An unknown cluster that is a piece of a labelled neighbour (an object split in two by one in front of it)
-    joins it when the two together keep the neighbour's label (ClusterSplitter.joined)."""
+    joins it when the SVM's own vote for the piece is that neighbour's label and the two together keep it
+    (ClusterSplitter.joined). A piece voted another label is another object, too little of it seen to name it:
+    measured in clutter (bench/clutter_bench.py), a glue bottle 95-130 points large (voted glue at 0.54 and 0.73,
+    the second novel) and a soda can (a distractor, voted glue) had each joined a neighbour it stood 2 cm from."""
     named = [o for o in objects if o.label != UNKNOWN_LABEL]
     unknown = []
     for piece in (o for o in objects if o.label == UNKNOWN_LABEL):
-        for k in splitter.neighbours(piece.cluster, [o.cluster for o in named]):
+        candidates = [k for k, o in enumerate(named) if piece.vote in (None, o.label)]
+        near = splitter.neighbours(piece.cluster, [named[k].cluster for k in candidates])
+        for k in (candidates[j] for j in near):
             part = splitter.joined(named[k].full_cluster, piece.full_cluster, named[k].label)
             if part is not None:
                 named[k] = _recognized(part.label, part.confidence, part.cluster,
@@ -140,9 +147,9 @@ def _same_labels_joined(objects, splitter):
     return objects
 
 
-def _recognized(label, confidence, cluster, full, members, split=False):
+def _recognized(label, confidence, cluster, full, members, split=False, vote=None):
     centroid = tuple(float(v) for v in full[:, :3].astype(np.float64).mean(axis=0))
-    return RecognizedObject(label, confidence, cluster, full, centroid, members, split)
+    return RecognizedObject(label, confidence, cluster, full, centroid, members, split, vote)
 
 
 __all__ = ["ObjectRecognizer", "Recognition", "RecognizedObject", "UNKNOWN_LABEL"]
