@@ -165,20 +165,19 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
         self._require_fitted()
         return self.pipeline_.predict_proba(self._checked_features(X))
 
-    def predict_with_confidence(self, X, min_confidence=None, reject_novel=False, return_votes=False):
+    def predict_with_confidence(self, X, min_confidence=None, reject_novel=False, return_proba=False):
         """(labels, confidence): the SVM's label (libsvm's vote, as predict()) and its calibrated probability.
 
         Platt-scaled probabilities can disagree with the vote; taking the vote's own probability keeps label and
         confidence consistent, and a contested label simply gets a low confidence. With min_confidence, labels
-        below it become UNKNOWN_LABEL; with reject_novel, so do those novel() flags (confidence 0). return_votes:
-        also the votes themselves, before either made them unknown (labels, confidence, votes).
+        below it become UNKNOWN_LABEL; with reject_novel, so do those novel() flags (confidence 0). return_proba:
+        also every class's probability, (n, len(classes_)), as predict_proba (labels, confidence, proba).
         """
         self._require_fitted()
         X = self._checked_features(X)
         mapped = self.pipeline_[:-1].transform(X)        # the scaling once for both (as Pipeline.predict does)
         svc = self.pipeline_[-1]
         labels = svc.predict(mapped).astype(object)
-        votes = labels.astype(str)
         proba = svc.predict_proba(mapped)
         column = np.searchsorted(self.classes_, labels.astype(str))
         confidence = proba[np.arange(len(X)), column] if len(X) else np.empty(0)
@@ -187,7 +186,7 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
             labels[novel], confidence = UNKNOWN_LABEL, np.where(novel, 0.0, confidence)
         if min_confidence is not None:
             labels[confidence < float(min_confidence)] = UNKNOWN_LABEL
-        return (labels.astype(str), confidence, votes) if return_votes else (labels.astype(str), confidence)
+        return (labels.astype(str), confidence, proba) if return_proba else (labels.astype(str), confidence)
 
     def cross_validate(self, X, y, folds=5, seed=0):
         """Accuracy per fold of StratifiedKFold(folds, shuffled with `seed`); fits copies, self is untouched."""

@@ -3,7 +3,7 @@ pcl_callback, minus ROS). Used by the perception node, the demo's evaluation and
 """
 import time
 from dataclasses import dataclass, field
-from typing import List, Optional
+from typing import Dict, List, Optional
 
 import numpy as np
 
@@ -15,6 +15,9 @@ from .model_file import load_model
 from .pipeline import PerceptionPipeline, PipelineResult
 from .splitting import ClusterSplitter
 
+# an unknown piece joins a labelled neighbour unless the SVM finds it this many times likelier another label
+JOIN_LIKELIHOOD_RATIO = 4.0
+
 
 @dataclass
 class RecognizedObject:
@@ -25,7 +28,8 @@ class RecognizedObject:
     centroid: tuple             # mean x, y, z of full_cluster, plain floats (the pick position)
     members: np.ndarray = None  # (M',) index of each full_cluster point in the cloud given to recognize()
     split: bool = False         # a part of a cluster the splitter separated (see splitting.py)
-    vote: str = None            # the SVM's own label before the confidence threshold and novelty (None: a part)
+    # the SVM's probability of each label before the confidence threshold and novelty (None: a split part)
+    probabilities: Optional[Dict[str, float]] = None
 
 
 @dataclass
@@ -68,8 +72,9 @@ class ObjectRecognizer:
         features = extract_features_of_clusters(result.clusters, self.classifier.features_, pipeline.backend)
         recognition.timings["features"] = time.perf_counter() - tick
         tick = time.perf_counter()
-        labels, confidence, votes = self.classifier.predict_with_confidence(features, self.min_confidence,
-                                                                            reject_novel=True, return_votes=True)
+        labels, confidence, proba = self.classifier.predict_with_confidence(features, self.min_confidence,
+                                                                            reject_novel=True, return_proba=True)
+        classes = [str(c) for c in self.classifier.classes_]
         # a cluster without colour (a depth-only cloud, a colour field the node could not read) cannot be told
         # apart by a model trained on colour: unknown, never a confident guess from its shape alone
         colourless = np.array([not np.isfinite(c[:, 3]).any() for c in result.clusters])
@@ -78,14 +83,15 @@ class ObjectRecognizer:
         recognition.timings["classify"] = time.perf_counter() - tick
         tick = time.perf_counter()
         splitter = ClusterSplitter(pipeline, self.classifier, self.min_confidence)
-        for label, conf, vote, cluster, full, members, plane, is_colourless, is_larger in zip(
-                labels, confidence, votes, result.clusters, result.full_clusters, result.cluster_members,
+        for label, conf, p, cluster, full, members, plane, is_colourless, is_larger in zip(
+                labels, confidence, proba, result.clusters, result.full_clusters, result.cluster_members,
                 result.cluster_planes, colourless, larger):
             tried = not is_colourless and splitter.should_try(label, conf, len(cluster), is_larger)
             parts = splitter.split(full, plane, cuts=label == UNKNOWN_LABEL or is_larger) if tried else None
             if parts is None:
-                recognition.objects.append(_recognized(str(label), float(conf), cluster, full, members,
-                                                       vote=None if is_colourless else str(vote)))
+                recognition.objects.append(_recognized(
+                    str(label), float(conf), cluster, full, members,
+                    probabilities=None if is_colourless else dict(zip(classes, map(float, p)))))
                 continue
             for part in parts:
                 recognition.objects.append(_recognized(part.label, part.confidence, part.cluster, full[part.rows],
@@ -98,14 +104,18 @@ class ObjectRecognizer:
 
 def _fragments_joined(objects, splitter):
     """An unknown cluster that is a piece of a labelled neighbour (an object split in two by one in front of it)
-    joins it when the SVM's own vote for the piece is that neighbour's label and the two together keep it
-    (ClusterSplitter.joined). A piece voted another label is another object, too little of it seen to name it:
-    measured in clutter (bench/clutter_bench.py), a glue bottle 95-130 points large (voted glue at 0.54 and 0.73,
-    the second novel) and a soda can (a distractor, voted glue) had each joined a neighbour it stood 2 cm from."""
+    joins it when the two together keep the neighbour's label (ClusterSplitter.joined) and the SVM did not find the
+    piece alone at least JOIN_LIKELIHOOD_RATIO (4) times likelier to be something else: such a piece is another
+    object, seen too little to name. Measured in clutter (bench/clutter_bench.py): two glue bottles of 14 and 18
+    voxels (glue 9.5 and 11.6 times likelier than their neighbour's label) and a soda can, a distractor (glue, 14
+    times likelier than snacks), had each joined a neighbour 1-2 cm away; a 10-voxel fragment of biscuits in scene
+    3 at 320x240 (its likeliest label 1.4 times biscuits with python-pcl, 2.5 with Open3D) still joins it."""
     named = [o for o in objects if o.label != UNKNOWN_LABEL]
     unknown = []
     for piece in (o for o in objects if o.label == UNKNOWN_LABEL):
-        candidates = [k for k, o in enumerate(named) if piece.vote in (None, o.label)]
+        odds = piece.probabilities
+        candidates = [k for k, o in enumerate(named) if odds is None
+                      or odds.get(o.label, 0.0) * JOIN_LIKELIHOOD_RATIO >= max(odds.values())]
         near = splitter.neighbours(piece.cluster, [named[k].cluster for k in candidates])
         for k in (candidates[j] for j in near):
             part = splitter.joined(named[k].full_cluster, piece.full_cluster, named[k].label)
@@ -147,9 +157,9 @@ def _same_labels_joined(objects, splitter):
     return objects
 
 
-def _recognized(label, confidence, cluster, full, members, split=False, vote=None):
+def _recognized(label, confidence, cluster, full, members, split=False, probabilities=None):
     centroid = tuple(float(v) for v in full[:, :3].astype(np.float64).mean(axis=0))
-    return RecognizedObject(label, confidence, cluster, full, centroid, members, split, vote)
+    return RecognizedObject(label, confidence, cluster, full, centroid, members, split, probabilities)
 
 
 __all__ = ["ObjectRecognizer", "Recognition", "RecognizedObject", "UNKNOWN_LABEL"]
