@@ -77,15 +77,14 @@ def _object(label, probabilities, x):
                        probabilities=probabilities)
 
 
-def test_an_unknown_cluster_joins_a_neighbour_unless_it_is_likelier_something_else():
-    """A piece the SVM finds about as likely `book` as anything (too unsure to name) is a piece of the book beside
-    it and joins it; one four times likelier `glue` is another object seen too little, and stays apart, whatever the
-    join would say."""
+def test_an_unknown_cluster_joins_a_neighbour_only_when_likeliest_its_label():
+    """A piece the SVM finds likeliest `book` (too unsure to name) is a piece of the book beside it and joins it; one
+    likeliest `glue` is another object seen too little, and stays apart, whatever the join would say."""
     from pr2_perception.perception.recognition import _fragments_joined
     book = _object("book", {"book": 0.9, "glue": 0.1}, 0.5)
-    for odds in ({"book": 0.5, "glue": 0.3}, {"book": 0.16, "glue": 0.4, "soap": 0.2}, None):
+    for odds in ({"book": 0.4, "glue": 0.3, "soap": 0.3}, None):
         joined = _fragments_joined([book, _object("unknown", odds, 0.55)], _JoinsAnything())
         assert [(o.label, len(o.full_cluster)) for o in joined] == [("book", 4)], odds
-    for odds in ({"book": 0.1, "glue": 0.7}, {"book": 0.03, "glue": 0.45, "soap": 0.2}, {"glue": 0.45}):
+    for odds in ({"book": 0.3, "glue": 0.4, "soap": 0.3}, {"glue": 0.45}):
         apart = _fragments_joined([book, _object("unknown", odds, 0.55)], _JoinsAnything())
         assert [(o.label, len(o.full_cluster)) for o in apart] == [("book", 2), ("unknown", 2)], odds

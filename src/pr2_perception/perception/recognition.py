@@ -15,9 +15,6 @@ from .model_file import load_model
 from .pipeline import PerceptionPipeline, PipelineResult
 from .splitting import ClusterSplitter
 
-# an unknown piece joins a labelled neighbour unless the SVM finds it this many times likelier another label
-JOIN_LIKELIHOOD_RATIO = 4.0
-
 
 @dataclass
 class RecognizedObject:
@@ -104,18 +101,19 @@ class ObjectRecognizer:
 
 def _fragments_joined(objects, splitter):
     """An unknown cluster that is a piece of a labelled neighbour (an object split in two by one in front of it)
-    joins it when the two together keep the neighbour's label (ClusterSplitter.joined) and the SVM did not find the
-    piece alone at least JOIN_LIKELIHOOD_RATIO (4) times likelier to be something else: such a piece is another
-    object, seen too little to name. Measured in clutter (bench/clutter_bench.py): two glue bottles of 14 and 18
-    voxels (glue 9.5 and 11.6 times likelier than their neighbour's label) and a soda can, a distractor (glue, 14
-    times likelier than snacks), had each joined a neighbour 1-2 cm away; a 10-voxel fragment of biscuits in scene
-    3 at 320x240 (its likeliest label 1.4 times biscuits with python-pcl, 2.5 with Open3D) still joins it."""
+    joins it when the two together keep the neighbour's label (ClusterSplitter.joined) and that label is the likeliest
+    the SVM found for the piece alone. A piece likelier something else is another object, seen too little to name.
+    Measured in clutter (bench/clutter_bench.py, 30 layouts per gap): two glue bottles of 14 and 18 voxels (glue
+    0.54 and 0.73) and soda cans, a distractor (glue 0.31-0.45; soap or snacks 0.03-0.14), had joined a neighbour
+    1-2 cm away and pulled its centroid up to 35 mm off. A test of likelihood ratios instead (join unless 4x likelier
+    another label) still let two soda cans in (2.3x, 3.7x); the price of this one is a 10-voxel fragment of biscuits
+    in scene 3 at 320x240 (soap2 0.28, biscuits 0.20) left apart, unknown."""
     named = [o for o in objects if o.label != UNKNOWN_LABEL]
     unknown = []
     for piece in (o for o in objects if o.label == UNKNOWN_LABEL):
         odds = piece.probabilities
-        candidates = [k for k, o in enumerate(named) if odds is None
-                      or odds.get(o.label, 0.0) * JOIN_LIKELIHOOD_RATIO >= max(odds.values())]
+        likeliest = max(odds, key=odds.get) if odds else None
+        candidates = [k for k, o in enumerate(named) if likeliest in (None, o.label)]
         near = splitter.neighbours(piece.cluster, [named[k].cluster for k in candidates])
         for k in (candidates[j] for j in near):
             part = splitter.joined(named[k].full_cluster, piece.full_cluster, named[k].label)
