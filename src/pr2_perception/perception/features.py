@@ -166,9 +166,9 @@ def extract_features(points, config=None, backend="auto"):
 
 
 def extract_features_of_clusters(clusters, config=None, backend="auto"):
-    """(K,F) float64: extract_features of each of K clusters, the histograms of all of them in one pass (a frame's
-    clusters cost 2 ms less than one at a time: measured, bench/callback_bench.py). Normals are estimated per
-    cluster, so no neighbourhood reaches into another cluster."""
+    """(K,F) float64: extract_features of each of K clusters, the histograms and shapes of all of them in one pass
+    (scene 3's eight clusters: about 1 ms less than one at a time, measured with bench/callback_bench.py). Normals
+    are estimated per cluster, so no neighbourhood reaches into another cluster."""
     config = config or FeatureConfig()
     backend = get_backend(backend)
     clouds = [_checked_cluster(points) for points in clusters]
