@@ -19,7 +19,7 @@ from pr2_perception.evaluation.outcomes import in_dropbox, knocked_objects  # no
 from pr2_perception.evaluation.scenes import true_surface_centroids  # noqa: E402
 from pr2_perception.manipulation import grasp as G  # noqa: E402
 from pr2_perception.manipulation.collision_map import LOOK_AROUND_YAWS, CollisionMap  # noqa: E402
-from pr2_perception.manipulation.placement import drop_slots  # noqa: E402
+from pr2_perception.manipulation.placement import SLOT_RANGE, drop_slots  # noqa: E402
 from pr2_perception.perception.pipeline import PerceptionPipeline  # noqa: E402
 from pr2_perception.sim.models import reset_model_pose  # noqa: E402
 from pr2_perception.sim.motion import ArmMover, run_steps  # noqa: E402
@@ -221,10 +221,10 @@ def test_drop_slots_pack_from_the_ends_and_avoid_tall_items():
     assert abs(first[0][0]) == pytest.approx(0.195, abs=0.011)          # an end of the reachable range
     assert first[0][1] == pytest.approx(0.0)                            # on the centre line
     tall = [(first[0][0], 0.0, 0.08, 0.135, 0.233)]                    # a standing snack box across the whole box
-    x, _, under = drop_slots(tall, 0.08, 0.03, (-0.10, 0.20), 0.275, 0.135)[0]
+    x, _, under, _ = drop_slots(tall, 0.08, 0.03, (-0.10, 0.20), 0.275, 0.135)[0]
     assert abs(x - first[0][0]) >= 0.16 and under == 0.0               # beside it, not on it
     full = tall + [(-0.10, 0.0, 0.08, 0.135, 0.157), (0.08, 0.0, 0.03, 0.135, 0.10)]
-    x, _, under = drop_slots(full, 0.075, 0.03, (-0.10, 0.20), 0.275, 0.135)[0]
+    x, _, under, _ = drop_slots(full, 0.075, 0.03, (-0.10, 0.20), 0.275, 0.135)[0]
     assert abs(x - first[0][0]) >= 0.15                                # on the low items rather than the tall one
     assert under > 0
 
@@ -234,7 +234,7 @@ def test_drop_slots_fill_a_row_beside_an_item_before_stacking():
     first = drop_slots([], 0.08, 0.03, (-0.10, 0.20), 0.275, 0.15)[0]
     assert first[1] == pytest.approx(0.0)
     placed = [(first[0], first[1], 0.08, 0.03, 0.05)]
-    x, y, under = drop_slots(placed, 0.08, 0.03, (-0.10, 0.20), 0.275, 0.15)[0]
+    x, y, under, _ = drop_slots(placed, 0.08, 0.03, (-0.10, 0.20), 0.275, 0.15)[0]
     assert x == pytest.approx(first[0]) and under == 0.0
     assert 0.06 + 0.03 - 1e-9 <= abs(y) <= 0.15 - 0.03 - 0.02 + 1e-9    # beside it, with the clearance; off the wall
     wide = drop_slots(placed, 0.08, 0.08, (-0.10, 0.20), 0.275, 0.15)[0]
@@ -418,6 +418,31 @@ def test_a_pick_beyond_the_arm_turns_the_base():
             executor.close()
         assert out.success, out.message
         assert out.base_yaw < 0 and out.knocked == []
+        _arm_home(sim, "left")
+
+
+def test_a_slot_beyond_the_reach_from_where_the_robot_stands_is_reached_turned():
+    """The part of the left box the arm reaches with the base at yaw 0 (placement.SLOT_RANGE) already holds items
+    (as the executor remembers them): soap2 goes into the free end beyond it, carried with the base turned left,
+    and the robot comes back to rest."""
+    spec = SceneSpec.load(1)
+    spec = dataclasses.replace(spec, objects=tuple(o for o in spec.objects if o.name == "soap2"))
+    with Simulator(seed=2) as sim:
+        sim.load_scene(spec)
+        truth = true_surface_centroids(sim, sim.object_names())
+        executor = PickPlaceExecutor(sim)
+        lo, hi = SLOT_RANGE
+        executor._placed[(round(LEFT_BOX[0], 2), round(LEFT_BOX[1], 2))] = [
+            ((lo + hi) / 2, 0.0, (hi - lo) / 2 + 0.06, 0.14, 0.12)]
+        try:
+            out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX,
+                                   perceived_map(sim, truth["soap2"]))
+        finally:
+            executor.close()
+        assert out.success, out.message
+        assert out.carry_yaw > 0 and out.knocked == []
+        soap2 = sim.object_states()["soap2"]
+        assert (soap2.aabb_min[0] + soap2.aabb_max[0]) / 2 < lo
         _arm_home(sim, "left")
 
 

@@ -74,5 +74,24 @@ def test_nothing_box_like_is_none(points, place):
 
 def test_drop_slots_stay_in_the_reachable_range_and_in_the_box():
     slots = drop_slots([], 0.08, 0.04, SLOT_RANGE, 0.285, 0.135)
-    assert all(SLOT_RANGE[0] - 1e-9 <= x <= SLOT_RANGE[1] + 1e-9 for x, _, _ in slots)
-    assert all(abs(x) + 0.08 <= 0.285 + 1e-9 and abs(y) + 0.04 <= 0.135 + 1e-9 for x, y, _ in slots)
+    assert all(SLOT_RANGE[0] - 1e-9 <= x <= SLOT_RANGE[1] + 1e-9 for x, _, _, _ in slots)
+    assert all(abs(x) + 0.08 <= 0.285 + 1e-9 and abs(y) + 0.04 <= 0.135 + 1e-9 for x, y, _, _ in slots)
+    assert not any(turned for *_, turned in slots)
+
+
+def test_drop_slots_prefer_the_reach_first_range_then_turn_the_item():
+    # the whole box allowed, SLOT_RANGE first: the first item goes to an end of SLOT_RANGE, not of the box
+    whole = (-0.285, 0.285)
+    first = drop_slots([], 0.08, 0.04, whole, 0.285, 0.135, reach_first=SLOT_RANGE)[0]
+    assert SLOT_RANGE[0] - 1e-9 <= first[0] <= SLOT_RANGE[1] + 1e-9 and not first[3]
+    # SLOT_RANGE covered by one long item: a free place beyond it before anything on top of it
+    placed = [(0.06, 0.0, 0.20, 0.135, 0.1)]
+    x, _, under, _ = drop_slots(placed, 0.04, 0.04, whole, 0.285, 0.135, reach_first=SLOT_RANGE)[0]
+    assert under == 0.0 and not SLOT_RANGE[0] <= x <= SLOT_RANGE[1]
+    # a long item that fits only a quarter turn round beside a placed one (a 0.12 gap along the box)
+    placed = [(-0.13, 0.0, 0.155, 0.135, 0.1), (0.215, 0.0, 0.07, 0.135, 0.1)]
+    args = (0.15, 0.04, whole, 0.285, 0.135)
+    assert drop_slots(placed, *args)[0][2] > 0                          # as it is: only on another item
+    x, y, under, turned = drop_slots(placed, *args, turnable=True)[0]
+    assert turned and under == 0.0 and 0.025 <= x - 0.04 and x + 0.04 <= 0.145      # turned: in the gap
+    assert abs(y) + 0.15 <= 0.135 + 1e-9 or abs(y) <= 1e-9

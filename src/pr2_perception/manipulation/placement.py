@@ -13,20 +13,43 @@ SLOT_RANGE = (-0.10, 0.22)
 
 
 def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m=0.19,
-               step_m=0.01, clearance_m=0.03, wall_margin_m=0.02, min_apart_m=0.0):
+               step_m=0.01, clearance_m=0.03, wall_margin_m=0.02, min_apart_m=0.0, turnable=False, reach_first=None):
     """Where to release the next item in a dropbox, best first: (along, across) offsets from the box's centre (along
     its long side and across it) for an item whose footprint there is half_along x half_across, given the items
     already dropped [(along, across, half along, half across, height)].
 
     An offset costs its footprint's overlap with each earlier one (grown by clearance_m: a dropped item lands some
     cm from where it was let go, 5 cm once in layouts_bench's layout 26) weighted by that item's height, heavily
-    when it stands out of the box (an item dropped on it would rest above the rim). Ties go to offsets far from the
-    middle along the box, then to its centre line: items pack from the ends, side by side where they fit, before
-    any lands on another (layouts_bench --budget 0: 160 of 187 placed this way, 157 with the centre line first).
+    when it stands out of the box (an item dropped on it would rest above the rim). Ties go to offsets within
+    reach_first (along; the gripper gets there without the base turning), then far from the middle along the box,
+    then to its centre line: items pack from the ends, side by side where they fit, before any lands on another
+    (layouts_bench --budget 0: 160 of 187 placed this way, 157 with the centre line first).
     Across, a footprint keeps wall_margin_m more from the walls than half_interior_across
-    says (a box estimated from its points comes out ~2 cm wider than it is). min_apart_m > 0 keeps only offsets
-    that far from every better one (distinct places to try). Returns [(along, across, top of what is under it,
-    above the box's floor)]."""
+    says (a box estimated from its points comes out ~2 cm wider than it is). turnable: the item may also go in a
+    quarter turn round (its footprint half_across x half_along). min_apart_m > 0 keeps only offsets that far from
+    every better one the same way round (distinct places to try). Returns [(along, across, top of what is under it,
+    above the box's floor, turned a quarter turn)]."""
+    grids = [_slot_grid(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m,
+                        step_m, clearance_m, wall_margin_m)]
+    if turnable:
+        grids.append(_slot_grid(placed, half_across, half_along, slot_range, half_interior, half_interior_across,
+                                depth_m, step_m, clearance_m, wall_margin_m))
+    x, y, cost, under = (np.concatenate([g[k] for g in grids]) for k in range(4))
+    turned = np.concatenate([np.full(len(g[0]), k == 1) for k, g in enumerate(grids)])
+    far = np.zeros(len(x)) if reach_first is None else ((x < reach_first[0] - 1e-9) | (x > reach_first[1] + 1e-9))
+    order = np.lexsort((np.round(np.abs(y), 8), -np.round(np.abs(x), 8), far, np.round(cost, 8)))
+    slots = []
+    for i in order:
+        if min_apart_m > 0 and any(t == turned[i] and math.hypot(x[i] - a, y[i] - b) < min_apart_m
+                                   for a, b, _, t in slots):
+            continue
+        slots.append((float(x[i]), float(y[i]), float(under[i]), bool(turned[i])))
+    return slots
+
+
+def _slot_grid(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m, step_m,
+               clearance_m, wall_margin_m):
+    """drop_slots' candidate offsets for one footprint: along, across, cost, top of what is under each."""
     lo = max(slot_range[0], -half_interior + half_along)
     hi = min(slot_range[1], half_interior - half_along)
     if lo > hi:                                   # longer than the box allows: its middle
@@ -43,13 +66,7 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
         near = np.clip(along + clearance_m, 0.0, None) * np.clip(across + clearance_m, 0.0, None)
         cost += near * (height + (10.0 if height > depth_m - 0.02 else 0.0))
         under = np.where((along > 0) & (across > 0), np.maximum(under, height), under)
-    order = np.lexsort((np.round(np.abs(y), 8), -np.round(np.abs(x), 8), np.round(cost, 8)))
-    slots = []
-    for i in order:
-        if min_apart_m > 0 and any(math.hypot(x[i] - a, y[i] - b) < min_apart_m for a, b, _ in slots):
-            continue
-        slots.append((float(x[i]), float(y[i]), float(under[i])))
-    return slots
+    return x, y, cost, under
 
 
 @dataclass(frozen=True)

@@ -62,16 +62,20 @@ CARRY_HEIGHTS = (0.95, 0.92, 0.89, 0.86, 0.83)
 # Base turns tried when the pick is out of the arm's reach from where the robot stands (smallest first). Up to
 # 1.0 rad: further, the other arm (tucked) would sweep the main table's front edge if the turn went wrong.
 BASE_YAWS = (0.0, 0.35, 0.7, 1.0)
+# The base turn (towards the box) a carry is made at when its slot is beyond placement.SLOT_RANGE: turned 0.35 rad,
+# the gripper pointing down reaches the whole of a course box at y +-0.71, 0.88-0.95 m high (IK over a grid of slots).
+CARRY_TURN_RAD = 0.35
 MAX_GRASP_ATTEMPTS = 3
 DRAW_IN_RADIUS_M = 0.55          # a turned pick draws the object in to this far from the robot's axis first
 DESCENT_CHECKED_LINKS = ("shoulder_lift_link", "upper_arm_link", "elbow_flex_link", "forearm_link",
                          "wrist_flex_link")
 # The gripper pointing down reaches no higher than ~1.0 m over the dropboxes with the torso down: a tall object must
 # come over the rim (0.805 m) higher than that, so the torso lifts for the carry, by as little as it takes and at
-# most this much (the tucked arm's elbow rises under the side table's top with it: 2.3 cm clear at 0.2 m; the
-# map's voxels are grown by a cm already, so that check allows no further margin).
+# most this much (the tucked arm's elbow rises past the side table's front edge with it: 2.3 cm clear at 0.2 m;
+# see _torso_clear).
 COMFORTABLE_OVER_BOX_Z = 0.93
 MAX_TORSO_LIFT_M = 0.2
+IDLE_ARM_VOXEL_GIVE_M = 0.01     # how far the tucked arm may go into the map's voxels while the torso rises
 HOLD_MIN_OPENING_M = 0.003       # fingers closed further than this hold nothing
 DEFAULT_PLANNING_BUDGET_S = 6.0
 
@@ -92,6 +96,7 @@ class PickPlaceOutcome:
     failure: str = ""                        # "", bad request, not perceived, unreachable, no path, planning time,
     #                                          grasp, dropped, wrong object, not in box
     base_yaw: float = 0.0                    # the base turn the pick used
+    carry_yaw: float = 0.0                   # ... and the carry to the box
     attempts: int = 0                        # grasps tried
     planning_wall_s: float = 0.0             # wall time spent planning (all calls)
     phases: dict = field(default_factory=dict)   # phase -> simulated seconds
@@ -151,6 +156,7 @@ class _Plan:
     slot: tuple
     box_key: tuple
     torso: float = 0.0                     # torso lift for the carry (0: down)
+    carry_yaw: float = 0.0                 # base yaw (relative to home) the carry and the release are made at
 
 
 class PickPlaceExecutor:
@@ -488,18 +494,13 @@ class PickPlaceExecutor:
                     drawn = self._draw_in(arm, q_above, above, plan.yaw + flip, hang, length)
                     lift, q_above, above = lift + drawn[1:], drawn[-1], self.planner.tool_positions(arm,
                                                                                                    [drawn[-1]])[0]
-            if yaw and not self._turn_back_clear(arm, q_above, above, yaw, hang, length):
-                self._why["turning back"] += 1
-                continue
-            turned = _rotate_xy(above, -yaw)                 # where the tool is once the base is back at 0
-            with self.planner.at_yaw(0.0):
-                carry = self._plan_carry(arm, q_above, turned, plan.yaw + flip - yaw, box, hang, length,
-                                         perceived.estimate.height, unfold, _footprint(perceived.estimate, plan))
+            carry = self._plan_carry(arm, q_above, above, plan.yaw + flip, yaw, box, hang, length,
+                                     perceived.estimate.height, unfold, _footprint(perceived.estimate, plan))
             if carry is None:
                 continue
-            over_box, lower, slot, torso, home = carry
+            over_box, lower, slot, torso, home, carry_yaw = carry
             return _Plan(plan, yaw, unfold, approach + down[1:], [down[-1]] + final[1:], lift, over_box, lower, home,
-                         slot, _box_key(box), torso)
+                         slot, _box_key(box), torso, carry_yaw)
         return None
 
     def _draw_in(self, arm, q_above, above, yaw, hang, length, radius_m=DRAW_IN_RADIUS_M):
@@ -532,26 +533,36 @@ class PickPlaceExecutor:
         need = math.ceil(max(carry_z - COMFORTABLE_OVER_BOX_Z, 0.0) * 100) / 100
         return need if need <= MAX_TORSO_LIFT_M + 1e-9 else None
 
-    def _torso_clear(self, arm, q, height_m, step_m=0.02):
-        """The whole robot (the arm at q, at yaw 0) clear of the map while the torso rises to height_m."""
+    def _torso_clear(self, arm, q, height_m, yaw=0.0, step_m=0.02):
+        """The whole robot (the arm at q, the base at yaw) clear of the map while the torso rises to height_m.
+
+        The other arm, tucked, is let into the voxels by IDLE_ARM_VOXEL_GIVE_M: its elbow rises past the side
+        table's front edge 2.3 cm from it at a 0.2 m lift (the simulator's geometry), a gap the edge's voxels
+        (2 cm cells round points with 1 cm of noise, grown 0.5 cm, extended 2 cm down) fill: every torso lift
+        over 0.13 m was refused for it (layouts_bench layouts 0 and 13), so tall objects could not be carried."""
+        other = next(s for s in SIDES if s != arm)
+        idle = [i for name, i in self.planner.robot.links.items() if name.startswith(other + "_")]
+        rest = [i for i in self.world._all_links if i not in set(idle)]
         saved = self.planner._save(arm)
         try:
             self.planner._set(arm, q)
-            with self.planner.at_yaw(0.0):
+            with self.planner.at_yaw(yaw):
                 for h in np.linspace(0.0, height_m, max(2, int(math.ceil(height_m / step_m)) + 1)):
                     with self.planner.at_torso(h):
-                        if self.world.robot_hits(margin_m=0.0) is not None:
+                        if (self.world.robot_hits(rest, margin_m=0.0) is not None
+                                or self.world.robot_hits(idle, margin_m=-IDLE_ARM_VOXEL_GIVE_M) is not None):
                             return False
             return True
         finally:
             self.planner._restore(arm, saved)
 
-    def _turn_back_clear(self, arm, q, tool, yaw, hang, length):
-        """The robot turning back from `yaw` to 0 holding the object at q: the arm clear of the map, the object's
-        arc clear of what is on the table and in the map."""
-        if not self.planner.turn_clear(arm, q, yaw, 0.0, self.world.obstacles):
+    def _turn_clear_holding(self, arm, q, tool, yaw_from, yaw_to, hang, length):
+        """The robot turning from yaw_from to yaw_to holding the object at q (the tool at `tool` at yaw_from): the
+        arm clear of the map, the object's arc clear of what is on the table and in the map."""
+        if not self.planner.turn_clear(arm, q, yaw_from, yaw_to, self.world.obstacles):
             return False
-        arc = [_rotate_xy(tool, -a) for a in np.linspace(0.0, yaw, max(2, int(abs(yaw) / 0.05)))]
+        arc = [_rotate_xy(tool, a - yaw_from)
+               for a in np.linspace(yaw_from, yaw_to, max(2, int(abs(yaw_to - yaw_from) / 0.05)))]
         hits = G.held_object_hits(arc, hang, 0.5 * length, self._map_points)
         return hits <= MAP_HIT_TOLERANCE
 
@@ -576,62 +587,84 @@ class PickPlaceExecutor:
             shapes.append((xy, float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))))
         return shapes
 
-    def _plan_carry(self, arm, q_start, above, yaw, box, hang, length, height, unfold, footprint, budget=8):
-        """From above the object (base at yaw 0, torso down) to a free slot of the dropbox and down into it, and
-        back to the ready pose: (carry, lower, slot, torso lift, home), or None. footprint: the held object's
-        (half along, half across) the box when the fingers close across it; slot: what it leaves in the box
-        (along, across, half along, half across, height: placement.drop_slots).
+    def _plan_carry(self, arm, q_start, above, yaw, pick_yaw, box, hang, length, height, unfold, footprint, budget=8):
+        """From above the object (the arm at q_start, the tool at `above` with the gripper at `yaw`, the base turned
+        to pick_yaw, torso down) to a free slot of the dropbox and down into it, and back to the ready pose:
+        (carry, lower, slot, torso lift, home, carry yaw), or None. footprint: the held object's (half along, half
+        across) the box when the fingers close across it; slot: what it leaves in the box (along, across, half
+        along, half across, height: placement.drop_slots).
 
-        Carry routes are ranked by the height the held object must be carried at to pass over everything the map
-        shows along them (and the rim) with CARRY_CLEARANCE_M to spare, then by length: straight up to that height,
-        then round at it, the torso lifted when that is out of the arm's comfortable reach. The object goes down
-        into the box to just above what is under it (a short drop cannot bounce out), or, when the arm would meet a
-        wall there, less far."""
+        The object goes in with the fingers closing across the box or, a quarter turn round, along it (the gripper
+        pointing down reaches higher and further over a box beside the robot that way). The carry is made with the
+        base at yaw 0 or, for a slot beyond SLOT_RANGE, turned CARRY_TURN_RAD towards the box: the base turns there
+        from pick_yaw holding the object over the pick. Carry routes are ranked by slot, then no turn first, then
+        by the height the held object must be carried at to pass over everything the map shows along them (and the
+        rim) with CARRY_CLEARANCE_M to spare, then by length: straight up to that height, then round at it, the
+        torso lifted when that is out of the arm's comfortable reach. The object goes down into the box to just
+        above what is under it (a short drop cannot bounce out), or, when the arm would meet a wall there, less
+        far; it is let go over the rim only when no slot lets it down."""
         key = _box_key(box)
-        yaw_box = G.wrap_half_turn(box.long_yaw + math.pi / 2)  # fingers closing across the box
+        across_box = G.wrap_half_turn(box.long_yaw + math.pi / 2)   # fingers closing across the box
+        along_box = G.wrap_half_turn(box.long_yaw)
+        turn = math.copysign(CARRY_TURN_RAD, box.centre[1])
         radius = 0.5 * length
-        options = []
         half_along, half_across = footprint
-        ranked = drop_slots(self._placed[key], half_along, half_across, SLOT_RANGE, box.inner_half_long(),
-                            box.inner_half_short(), min_apart_m=0.03)
+        ranked = drop_slots(self._placed[key], half_along, half_across, (-1.0, 1.0), box.inner_half_long(),
+                            box.inner_half_short(), min_apart_m=0.03, turnable=True, reach_first=SLOT_RANGE)
         # the best six, then the best on the centre line (the easiest reach: in the challenge world's boxes the
-        # best six were all out of reach)
-        slots = list(dict.fromkeys(ranked[:6] + [s for s in ranked if s[1] == 0.0][:6]))
-        for rank, (offset, side, under_top) in enumerate(slots):
+        # best six were all out of reach), then the best within SLOT_RANGE (no turn)
+        near = [s for s in ranked if SLOT_RANGE[0] - 1e-9 <= s[0] <= SLOT_RANGE[1] + 1e-9]
+        slots = list(dict.fromkeys(ranked[:6] + [s for s in ranked if s[1] == 0.0][:6] + near[:6]))
+        options, turn_ok = [], {}
+        for rank, (offset, side, under_top, turned) in enumerate(slots):
             drop = box.point_at(offset, side)
-            for xy, route_length in self._route_shapes(arm, above[:2], drop):
-                top = self._heights.sweep_top(xy[:-1], radius)
-                carry_z = max(above[2], box.rim_z + CARRY_CLEARANCE_M + hang, top + CARRY_CLEARANCE_M + hang)
-                options.append((rank, round(carry_z, 2), route_length, (offset, side), under_top, xy, carry_z))
-        options.sort(key=lambda o: o[:3])                # the best slot first, then the lowest carry, the shortest
-        options = [o[3:] for o in options]
-        tries, torso_ok, reach, out_of_reach = 0, {0.0: True}, {}, set()
-        for (offset, side), under_top, xy, carry_z in options:
+            for carry_yaw in ((0.0, turn) if (offset, side, under_top, turned) in near else (turn,)):
+                if carry_yaw not in turn_ok:
+                    turn_ok[carry_yaw] = carry_yaw == pick_yaw or self._turn_clear_holding(
+                        arm, q_start, above, pick_yaw, carry_yaw, hang, length)
+                if not turn_ok[carry_yaw]:
+                    self._why["turn holding the object"] += 1
+                    continue
+                start = _rotate_xy(above, carry_yaw - pick_yaw)      # the tool once the base has turned
+                with self.planner.at_yaw(carry_yaw):
+                    shapes = self._route_shapes(arm, start[:2], drop)
+                for xy, route_length in shapes:
+                    top = self._heights.sweep_top(xy[:-1], radius)
+                    carry_z = max(start[2], box.rim_z + CARRY_CLEARANCE_M + hang, top + CARRY_CLEARANCE_M + hang)
+                    options.append(((rank, carry_yaw != 0.0, round(carry_z, 2), route_length),
+                                    (offset, side, turned), under_top, carry_yaw, start, xy, carry_z))
+        options.sort(key=lambda o: o[0])     # the best slot, no turn, the lowest carry, the shortest
+        tries, torso_ok, reach, out_of_reach, over_rim = defaultdict(int), {}, {}, set(), None
+        for (offset, side, turned), under_top, carry_yaw, start, xy, carry_z in (o[1:] for o in options):
             self.planner.check_deadline("planning the carry to the dropbox")
             torso = self._torso_for(carry_z)
             if torso is None:
                 self._why["carry too high"] += 1
                 continue
-            if torso not in torso_ok:
-                torso_ok[torso] = self._torso_clear(arm, q_start, torso) and self._torso_clear(arm, unfold.ready,
-                                                                                               torso)
-            if not torso_ok[torso]:
+            if (torso, carry_yaw) not in torso_ok:
+                torso_ok[torso, carry_yaw] = not torso or (self._torso_clear(arm, q_start, torso, carry_yaw)
+                                                           and self._torso_clear(arm, unfold.ready, torso, carry_yaw))
+            if not torso_ok[torso, carry_yaw]:
                 self._why["torso lift"] += 1
                 continue
-            start = (above[0], above[1], above[2] + torso)
-            path = interpolate_poses(start, (start[0], start[1], carry_z), 0.05) + [
+            lifted = (start[0], start[1], start[2] + torso)
+            path = interpolate_poses(lifted, (lifted[0], lifted[1], carry_z), 0.05) + [
                 (float(x), float(y), carry_z) for x, y in xy[1:]]
             over = path[-1]
             low = box.inner_floor_z + under_top + RELEASE_GAP_M + hang
             high = box.rim_z + RELEASE_ABOVE_RIM_M + hang
             releases = sorted({min(z, carry_z) for z in np.append(np.arange(low, high, 0.05), high)})
-            with self.planner.at_torso(torso):
-                for drop_yaw in (yaw_box, yaw_box + math.pi, yaw):
-                    turn = math.remainder(drop_yaw - yaw, 2 * math.pi)
-                    poses = [(w, G.closing_yaw_orientation(yaw + turn * i / max(len(path) - 1, 1)))
+            grip_yaw = yaw + carry_yaw - pick_yaw          # the gripper's yaw once the base has turned
+            drop_yaws = (along_box, along_box + math.pi) if turned else (across_box, across_box + math.pi, grip_yaw)
+            with self.planner.at_yaw(carry_yaw), self.planner.at_torso(torso):
+                for drop_yaw in drop_yaws:
+                    if tries[carry_yaw] >= budget:      # a budget each way, so one cannot starve the other
+                        break
+                    wrist = math.remainder(drop_yaw - grip_yaw, 2 * math.pi)
+                    poses = [(w, G.closing_yaw_orientation(grip_yaw + wrist * i / max(len(path) - 1, 1)))
                              for i, w in enumerate(path)]
                     end = (round(offset, 2), round(side, 2), round(carry_z, 2), round(drop_yaw % math.pi, 2),
-                           torso)
+                           torso, carry_yaw)
                     slot_key = end[:2] + end[3:]
                     if end not in reach:                 # cheap first: can the arm be over the box at all?
                         # not where it was not at a lower carry (options come lowest first; higher is further
@@ -644,9 +677,7 @@ class PickPlaceExecutor:
                     if reach[end] is None:
                         self._why["over the box out of reach"] += 1
                         continue
-                    tries += 1
-                    if tries > budget:
-                        return None
+                    tries[carry_yaw] += 1
                     chain = self.planner.ik_chain(arm, q_start, poses, max_joint_step=0.5)
                     if chain is not None and not self.planner.path_clear(arm, chain, self.world.obstacles,
                                                                          margin_m=0.005)[0]:
@@ -665,19 +696,28 @@ class PickPlaceExecutor:
                                                                         margin_m=0.005)[0]:
                             lowered = down
                             break
-                    if lowered is None:                  # let go where the carry ended, over the rim
+                    let_go_high = lowered is None
+                    if let_go_high:                      # let go where the carry ended, over the rim
                         self._why["lowering"] += 1
                         lowered = [chain[-1]]
                     home = self.planner.plan_path(arm, lowered[0], list(unfold.ready), self.world.obstacles,
                                                   max_iterations=300)
+                    if home is not None and carry_yaw and not self.planner.turn_clear(
+                            arm, list(unfold.ready), carry_yaw, unfold.turn, self.world.obstacles):
+                        home = None                      # folding starts with the base turning from here
                     if home is None:
                         self._why["home"] += 1
                         continue
-                    # what it leaves in the box: its footprint there (either way round when not let go across
-                    # the box) and the top of it (on whatever was under it)
-                    sides = footprint if drop_yaw != yaw else (max(footprint),) * 2
-                    return chain, lowered, (offset, side, *sides, under_top + height), torso, home
-        return None
+                    # what it leaves in the box: its footprint there (either way round when let go at the
+                    # gripper's own yaw) and the top of it (on whatever was under it)
+                    sides = footprint[::-1] if turned else footprint if drop_yaw != grip_yaw else (max(footprint),) * 2
+                    plan = chain, lowered, (offset, side, *sides, under_top + height), torso, home, carry_yaw
+                    if not let_go_high:
+                        return plan
+                    # let go over the rim only when no other slot lets it down: dropped from there onto earlier
+                    # items, a snack box bounced out of the box (layouts_bench layout 0)
+                    over_rim = over_rim or plan
+        return over_rim
 
     def _joint_carry(self, arm, q_start, q_over, hang, radius, max_tilt_rad=0.5, step_rad=0.05):
         """A joint path from q_start to q_over (straight, else RRT round the map's obstacles) along which the
@@ -728,7 +768,7 @@ class PickPlaceExecutor:
         yield from self._leave_rest(arm, plan.unfold)
         if plan.base_yaw:
             yield from self.mover.turn(self._home_yaw + plan.base_yaw)
-        out.base_yaw = plan.base_yaw
+        out.base_yaw, out.carry_yaw = plan.base_yaw, plan.carry_yaw
         attempt = 0
         while True:
             out.grasp, out.attempts = plan.grasp, attempt + 1
@@ -763,11 +803,12 @@ class PickPlaceExecutor:
         out.picked_name = self.sim.body_names().get(held) if held is not None else None
 
         t = self.sim.sim_time_s
-        if plan.torso and not plan.base_yaw:             # the torso rises as the arm lifts the object straight up
+        turn = plan.carry_yaw != plan.base_yaw
+        if plan.torso and not turn:                      # the torso rises as the arm lifts the object straight up
             self.robot.command_torso(plan.torso)
         lost = yield from self._follow(arm, plan.lift, self.lift_speed, monitor=self._grip_monitor(arm))
-        if not lost and plan.base_yaw:
-            lost = yield from self._turn_holding(arm, self._home_yaw)
+        if not lost and turn:
+            lost = yield from self._turn_holding(arm, self._home_yaw + plan.carry_yaw)
         if not lost and plan.torso:
             lost = yield from self._torso_holding(arm, plan.torso)
         if not lost:
