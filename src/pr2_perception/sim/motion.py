@@ -173,7 +173,15 @@ class ArmPlanner:
                                                             margin_m):
                         continue
                     with self.at_yaw(yaw0 + sign * turn):
-                        path = self.plan_path(side, exit_q, ready, fixtures, margin_m=margin_m, max_iterations=300)
+                        # of a few seeds' paths, the one whose gripper stays highest: the map holds only what the
+                        # camera saw, and it saw nothing under the side tables' tops behind the robot (seed 0's
+                        # path hooked a finger under one there in layouts_bench layout 10; the others kept the
+                        # gripper 9-15 cm higher)
+                        paths = [q for q in (self.plan_path(side, exit_q, ready, fixtures, margin_m=margin_m,
+                                                            max_iterations=300, seed=s) for s in range(3))
+                                 if q is not None]
+                        path = max(paths, key=lambda q: self.tool_positions(side, densify(q, 0.05))[:, 2].min()) \
+                            if paths else None
                     if path is not None:
                         return Unfold(sign * turn, tuple(exit_q), tuple(tuple(q) for q in path))
             return None
@@ -525,6 +533,16 @@ def polar_route(centre_xy, start, end, bump_m=0.0, step_m=0.05):
         out.append((c[0] + r * math.cos(t), c[1] + r * math.sin(t), a[2] + (b[2] - a[2]) * s))
     out[0], out[-1] = tuple(a), tuple(b)
     return out
+
+
+def densify(path, step_rad):
+    """The joint path with configurations at most step_rad apart (each segment straight in joint space)."""
+    qs = [np.asarray(path[0], dtype=np.float64)]
+    for a, b in zip(path[:-1], path[1:]):
+        a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+        n = max(1, int(math.ceil(np.max(np.abs(b - a)) / step_rad)))
+        qs.extend(a + (b - a) * (k / n) for k in range(1, n + 1))
+    return [q.tolist() for q in qs]
 
 
 def interpolate_poses(start, end, step_m=0.02):

@@ -48,7 +48,7 @@ from ..manipulation import grasp as G
 from ..manipulation.collision_map import thin
 from ..manipulation.placement import SLOT_RANGE, drop_slots, estimate_dropbox
 from ..perception.views import to_heading_frame
-from .motion import ArmMover, ArmPlanner, PlanningTimeout, interpolate_poses, polar_route
+from .motion import ArmMover, ArmPlanner, PlanningTimeout, densify, interpolate_poses, polar_route
 from .planning_world import PlanningWorld
 from .robot import REST, SIDES
 
@@ -77,6 +77,7 @@ COMFORTABLE_OVER_BOX_Z = 0.93
 MAX_TORSO_LIFT_M = 0.2
 IDLE_ARM_VOXEL_GIVE_M = 0.01     # how far the tucked arm may go into the map's voxels while the torso rises
 HOLD_MIN_OPENING_M = 0.003       # fingers closed further than this hold nothing
+BLOCKED_RAD = 0.15               # an arm this far from where a motion should have brought it was held up
 DEFAULT_PLANNING_BUDGET_S = 6.0
 
 
@@ -610,7 +611,8 @@ class PickPlaceExecutor:
         radius = 0.5 * length
         half_along, half_across = footprint
         ranked = drop_slots(self._placed[key], half_along, half_across, (-1.0, 1.0), box.inner_half_long(),
-                            box.inner_half_short(), min_apart_m=0.03, turnable=True, reach_first=SLOT_RANGE)
+                            box.inner_half_short(), min_apart_m=0.03, turnable=True, reach_first=SLOT_RANGE,
+                            height_m=height)
         # the best six, then the best on the centre line (the easiest reach: in the challenge world's boxes the
         # best six were all out of reach), then the best within SLOT_RANGE (no turn)
         near = [s for s in ranked if SLOT_RANGE[0] - 1e-9 <= s[0] <= SLOT_RANGE[1] + 1e-9]
@@ -726,12 +728,7 @@ class PickPlaceExecutor:
         path = self.planner.plan_path(arm, q_start, q_over, self.world.obstacles, margin_m=0.005, max_iterations=150)
         if path is None:
             return None
-        qs = [np.asarray(path[0], dtype=np.float64)]
-        for a, b in zip(path[:-1], path[1:]):
-            a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-            n = max(1, int(math.ceil(np.max(np.abs(b - a)) / step_rad)))
-            qs.extend(a + (b - a) * (k / n) for k in range(1, n + 1))
-        qs = [q.tolist() for q in qs]
+        qs = densify(path, step_rad)
         for (x, y, z), orn in self.planner.tool_poses(arm, qs):
             approach = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)[:, 0]
             if math.acos(max(-1.0, min(1.0, -approach[2]))) > max_tilt_rad:
@@ -761,7 +758,17 @@ class PickPlaceExecutor:
         yield from self.mover.turn(yaw0 + unfold.turn)
         yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm), list(unfold.exit)]
                                      + [list(q) for q in unfold.path[1:]], speed_fraction=self.free_speed_fraction)
+        self._arrived(arm, unfold.ready, "leaving its rest pose")
         yield from self.mover.turn(yaw0)
+
+    def _arrived(self, arm, q, doing, tol_rad=BLOCKED_RAD):
+        """Raise _Abort when the arm stopped short of q: something the map does not show held it (a finger under a
+        side table the camera never saw had held one arm 1.9 rad short, and every later motion was planned from
+        where it was not)."""
+        off = float(np.max(np.abs(np.subtract(self.robot.arm_joint_values(arm), q))))
+        if off > tol_rad:
+            raise _Abort(f"the {arm} arm was blocked while {doing} ({off:.2f} rad short): something the collision "
+                         "map does not show is in the way", "no path")
 
     def _run(self, out, arm, pick, place, perceived, plan, state):
         t = self.sim.sim_time_s
@@ -775,6 +782,7 @@ class PickPlaceExecutor:
             self.robot.command_gripper(arm, plan.grasp.opening)
             yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + plan.approach[1:], self.descend_speed,
                                     free=True)
+            self._arrived(arm, plan.approach[-1], "reaching over the object")
             yield from self._follow(arm, plan.descend, self.approach_speed, free=True)
             out.phases["reach"] = out.phases.get("reach", 0.0) + self.sim.sim_time_s - t
             t = self.sim.sim_time_s
