@@ -446,6 +446,29 @@ def test_a_slot_beyond_the_reach_from_where_the_robot_stands_is_reached_turned()
         _arm_home(sim, "left")
 
 
+def test_an_arm_held_up_by_something_the_map_does_not_show_fails_and_goes_home():
+    """A block the camera never saw (put there after the map was made) where the left arm's unfold ends: the pick
+    fails with the reason before anything else moves, the arm goes back to rest, nothing is knocked."""
+    import pybullet as p
+    spec = SceneSpec.load(1)
+    spec = dataclasses.replace(spec, objects=tuple(o for o in spec.objects if o.name == "soap2"))
+    with Simulator(seed=3) as sim:
+        sim.load_scene(spec)
+        truth = true_surface_centroids(sim, sim.object_names())
+        cmap = perceived_map(sim, truth["soap2"])
+        block = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.05, 0.05, 0.05], physicsClientId=sim.client)
+        p.createMultiBody(0, block, basePosition=[-0.14, 0.41, 0.95], physicsClientId=sim.client)
+        executor = PickPlaceExecutor(sim)
+        try:
+            out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX, cmap)
+        finally:
+            executor.close()
+        assert not out.success and out.failure == "no path", out.message
+        assert "left arm was blocked while leaving its rest pose" in out.message
+        assert out.knocked == [] and not out.grasped
+        _arm_home(sim, "left")
+
+
 def _turned_scene(spec, yaw):
     """The scene with every fixture and object turned about the robot's axis by yaw (the same workcell, seen by a
     robot whose home heading is yaw)."""

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from pr2_perception.manipulation.placement import SLOT_RANGE, DropboxEstimate, _slot_grid, drop_slots, estimate_dropbox
+from pr2_perception.manipulation.placement import SLOT_RANGE, DropboxEstimate, drop_slots, estimate_dropbox
 
 PLACE = (0.0, 0.71, 0.605)
 
@@ -95,17 +95,3 @@ def test_drop_slots_prefer_the_reach_first_range_then_turn_the_item():
     x, y, under, turned = drop_slots(placed, *args, turnable=True)[0]
     assert turned and under == 0.0 and 0.025 <= x - 0.04 and x + 0.04 <= 0.145      # turned: in the gap
     assert abs(y) + 0.15 <= 0.135 + 1e-9 or abs(y) <= 1e-9
-
-
-def test_a_slot_where_the_item_would_stand_out_on_earlier_ones_costs_its_overlap_tenfold():
-    placed = [(0.0, 0.0, 0.1, 0.1, 0.10)]                 # a 10 cm tall item in the middle
-    grid = dict(slot_range=(-0.3, 0.3), half_interior=0.285, half_interior_across=0.135, depth_m=0.19, step_m=0.01,
-                clearance_m=0.03, wall_margin_m=0.02)
-    x, y, short, under = _slot_grid(placed, 0.05, 0.05, height_m=0.05, **grid)
-    _, _, tall, _ = _slot_grid(placed, 0.05, 0.05, height_m=0.10, **grid)
-    on = (np.clip(np.minimum(x + 0.05, 0.1) - np.maximum(x - 0.05, -0.1), 0, None)
-          * np.clip(np.minimum(y + 0.05, 0.1) - np.maximum(y - 0.05, -0.1), 0, None))
-    assert np.any(on > 0) and np.all(under[on > 0] == 0.10)
-    np.testing.assert_allclose(tall - short, 10.0 * on)    # 0.10 + 0.10 > 0.17 on it; 0.15 is not
-    best = drop_slots(placed, 0.05, 0.05, (-0.3, 0.3), 0.285, 0.135, height_m=0.10)[0]
-    assert best[2] == 0.0

@@ -13,17 +13,14 @@ SLOT_RANGE = (-0.10, 0.22)
 
 
 def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m=0.19,
-               step_m=0.01, clearance_m=0.03, wall_margin_m=0.02, min_apart_m=0.0, turnable=False, reach_first=None,
-               height_m=0.0):
+               step_m=0.01, clearance_m=0.03, wall_margin_m=0.02, min_apart_m=0.0, turnable=False, reach_first=None):
     """Where to release the next item in a dropbox, best first: (along, across) offsets from the box's centre (along
     its long side and across it) for an item whose footprint there is half_along x half_across, given the items
     already dropped [(along, across, half along, half across, height)].
 
     An offset costs its footprint's overlap with each earlier one (grown by clearance_m: a dropped item lands some
     cm from where it was let go, 5 cm once in layouts_bench's layout 26) weighted by that item's height, heavily
-    when it stands out of the box (an item dropped on it would rest above the rim), and as heavily when the item,
-    height_m tall, would stand out of the box on it (a snack box let go on a soap box tipped over the wall: 4 of
-    layouts_bench's 10 misses). Ties go to offsets within
+    when it stands out of the box (an item dropped on it would rest above the rim). Ties go to offsets within
     reach_first (along; the gripper gets there without the base turning), then far from the middle along the box,
     then to its centre line: items pack from the ends, side by side where they fit, before any lands on another
     (layouts_bench --budget 0: 160 of 187 placed this way, 157 with the centre line first).
@@ -33,10 +30,10 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
     every better one the same way round (distinct places to try). Returns [(along, across, top of what is under it,
     above the box's floor, turned a quarter turn)]."""
     grids = [_slot_grid(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m,
-                        step_m, clearance_m, wall_margin_m, height_m)]
+                        step_m, clearance_m, wall_margin_m)]
     if turnable:
         grids.append(_slot_grid(placed, half_across, half_along, slot_range, half_interior, half_interior_across,
-                                depth_m, step_m, clearance_m, wall_margin_m, height_m))
+                                depth_m, step_m, clearance_m, wall_margin_m))
     x, y, cost, under = (np.concatenate([g[k] for g in grids]) for k in range(4))
     turned = np.concatenate([np.full(len(g[0]), k == 1) for k, g in enumerate(grids)])
     far = np.zeros(len(x)) if reach_first is None else ((x < reach_first[0] - 1e-9) | (x > reach_first[1] + 1e-9))
@@ -51,7 +48,7 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
 
 
 def _slot_grid(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m, step_m,
-               clearance_m, wall_margin_m, height_m):
+               clearance_m, wall_margin_m):
     """drop_slots' candidate offsets for one footprint: along, across, cost, top of what is under each."""
     lo = max(slot_range[0], -half_interior + half_along)
     hi = min(slot_range[1], half_interior - half_along)
@@ -62,15 +59,13 @@ def _slot_grid(placed, half_along, half_across, slot_range, half_interior, half_
     out = np.append(np.arange(0.0, reach_across, step_m), reach_across)    # from the centre line to the walls
     acrosses = np.unique(np.concatenate([-out, out]))
     x, y = (a.ravel() for a in np.meshgrid(alongs, acrosses, indexing="ij"))
-    cost, under, on = np.zeros(len(x)), np.zeros(len(x)), np.zeros(len(x))
+    cost, under = np.zeros(len(x)), np.zeros(len(x))
     for offset, side, half, half_side, height in placed:
         along = np.minimum(x + half_along, offset + half) - np.maximum(x - half_along, offset - half)
         across = np.minimum(y + half_across, side + half_side) - np.maximum(y - half_across, side - half_side)
         near = np.clip(along + clearance_m, 0.0, None) * np.clip(across + clearance_m, 0.0, None)
         cost += near * (height + (10.0 if height > depth_m - 0.02 else 0.0))
         under = np.where((along > 0) & (across > 0), np.maximum(under, height), under)
-        on += np.clip(along, 0.0, None) * np.clip(across, 0.0, None)
-    cost += np.where(under + height_m > depth_m - 0.02, 10.0 * on, 0.0)   # it would stand out of the box on them
     return x, y, cost, under
 
 
