@@ -55,6 +55,7 @@ from .robot import REST, SIDES
 APPROACH_ABOVE_M = 0.08          # slow final descent over this height
 RELEASE_ABOVE_RIM_M = 0.04       # the held object's bottom this far above the dropbox rim when let go high
 RELEASE_GAP_M = 0.05             # ... or this far above what is under it in the box when let go low (preferred)
+MAX_FALL_M = 0.1                 # a release from higher is taken only when no slot lets the item down further
 CARRY_CLEARANCE_M = 0.03         # the held object's bottom at least this far above the rim while carried in
 CARRY_HIT_TOLERANCE = 15       # perceived points a carry route may sweep (stray noise cells) and still count as free
 MAP_HIT_TOLERANCE = 2          # collision-map points (2 cm cells, noise filtered) a held object may sweep
@@ -603,7 +604,7 @@ class PickPlaceExecutor:
         rim) with CARRY_CLEARANCE_M to spare, then by length: straight up to that height, then round at it, the
         torso lifted when that is out of the arm's comfortable reach. The object goes down into the box to just
         above what is under it (a short drop cannot bounce out), or, when the arm would meet a wall there, less
-        far; it is let go over the rim only when no slot lets it down."""
+        far; it is let go from more than MAX_FALL_M above what is under it only when no slot lets it down further."""
         key = _box_key(box)
         across_box = G.wrap_half_turn(box.long_yaw + math.pi / 2)   # fingers closing across the box
         along_box = G.wrap_half_turn(box.long_yaw)
@@ -635,7 +636,7 @@ class PickPlaceExecutor:
                     options.append(((rank, carry_yaw != 0.0, round(carry_z, 2), route_length),
                                     (offset, side, turned), under_top, carry_yaw, start, xy, carry_z))
         options.sort(key=lambda o: o[0])     # the best slot, no turn, the lowest carry, the shortest
-        tries, torso_ok, reach, out_of_reach, over_rim = defaultdict(int), {}, {}, set(), None
+        tries, torso_ok, reach, out_of_reach, best_high = defaultdict(int), {}, {}, set(), None
         for (offset, side, turned), under_top, carry_yaw, start, xy, carry_z in (o[1:] for o in options):
             self.planner.check_deadline("planning the carry to the dropbox")
             torso = self._torso_for(carry_z)
@@ -689,18 +690,17 @@ class PickPlaceExecutor:
                     if chain is None:
                         self._why["carry ik"] += 1
                         continue
-                    lowered = None
+                    lowered, fall = None, None
                     for release_z in releases:
                         down = self.planner.ik_chain(arm, chain[-1], [(w, poses[-1][1]) for w in interpolate_poses(
                             over, (over[0], over[1], release_z), 0.03)], seed_is_on_path=True)
                         if down is not None and self.planner.path_clear(arm, down, self.world.obstacles,
                                                                         margin_m=0.005)[0]:
-                            lowered = down
+                            lowered, fall = down, release_z - hang - (box.inner_floor_z + under_top)
                             break
-                    let_go_high = lowered is None
-                    if let_go_high:                      # let go where the carry ended, over the rim
+                    if lowered is None:                  # let go where the carry ended, over the rim
                         self._why["lowering"] += 1
-                        lowered = [chain[-1]]
+                        lowered, fall = [chain[-1]], carry_z - hang - (box.inner_floor_z + under_top)
                     home = self.planner.plan_path(arm, lowered[0], list(unfold.ready), self.world.obstacles,
                                                   max_iterations=300)
                     if home is not None and carry_yaw and not self.planner.turn_clear(
@@ -713,12 +713,15 @@ class PickPlaceExecutor:
                     # gripper's own yaw) and the top of it (on whatever was under it)
                     sides = footprint[::-1] if turned else footprint if drop_yaw != grip_yaw else (max(footprint),) * 2
                     plan = chain, lowered, (offset, side, *sides, under_top + height), torso, home, carry_yaw
-                    if not let_go_high:
+                    if fall <= MAX_FALL_M:
                         return plan
-                    # let go over the rim only when no other slot lets it down: dropped from there onto earlier
-                    # items, a snack box bounced out of the box (layouts_bench layout 0)
-                    over_rim = over_rim or plan
-        return over_rim
+                    # let go from higher only when no other slot lets it down: dropped from over the rim, a snack
+                    # box bounced out of the box off earlier items, and an eraser off the box's floor (layouts_bench
+                    # layouts 0 and 10)
+                    self._why["high release"] += 1
+                    if best_high is None or fall < best_high[0]:
+                        best_high = (fall, plan)
+        return None if best_high is None else best_high[1]
 
     def _joint_carry(self, arm, q_start, q_over, hang, radius, max_tilt_rad=0.5, step_rad=0.05):
         """A joint path from q_start to q_over (straight, else RRT round the map's obstacles) along which the
