@@ -55,7 +55,8 @@ from .robot import REST, SIDES
 APPROACH_ABOVE_M = 0.08          # slow final descent over this height
 RELEASE_ABOVE_RIM_M = 0.04       # the held object's bottom this far above the dropbox rim when let go high
 RELEASE_GAP_M = 0.05             # ... or this far above what is under it in the box when let go low (preferred)
-MAX_FALL_M = 0.1                 # a release from higher is taken only when no slot lets the item down further
+MAX_FALL_M = 0.12                # a release from higher (more than two release steps) is taken only when
+#                                  no slot lets the item down further
 CARRY_CLEARANCE_M = 0.03         # the held object's bottom at least this far above the rim while carried in
 CARRY_HIT_TOLERANCE = 15       # perceived points a carry route may sweep (stray noise cells) and still count as free
 MAP_HIT_TOLERANCE = 2          # collision-map points (2 cm cells, noise filtered) a held object may sweep
@@ -77,6 +78,9 @@ DESCENT_CHECKED_LINKS = ("shoulder_lift_link", "upper_arm_link", "elbow_flex_lin
 COMFORTABLE_OVER_BOX_Z = 0.93
 MAX_TORSO_LIFT_M = 0.2
 IDLE_ARM_VOXEL_GIVE_M = 0.01     # how far the tucked arm may go into the map's voxels while the torso rises
+# Lowering into a box beside the robot, the upper arm passes over the box's near wall a cm or two above its rim,
+# inside the wall's voxels: the torso lifts this much more when that keeps an item from being let go high.
+RELEASE_TORSO_EXTRA_M = 0.05
 HOLD_MIN_OPENING_M = 0.003       # fingers closed further than this hold nothing
 BLOCKED_RAD = 0.15               # an arm this far from where a motion should have brought it was held up
 DEFAULT_PLANNING_BUDGET_S = 6.0
@@ -633,13 +637,21 @@ class PickPlaceExecutor:
                 for xy, route_length in shapes:
                     top = self._heights.sweep_top(xy[:-1], radius)
                     carry_z = max(start[2], box.rim_z + CARRY_CLEARANCE_M + hang, top + CARRY_CLEARANCE_M + hang)
-                    options.append(((rank, carry_yaw != 0.0, round(carry_z, 2), route_length),
-                                    (offset, side, turned), under_top, carry_yaw, start, xy, carry_z))
-        options.sort(key=lambda o: o[0])     # the best slot, no turn, the lowest carry, the shortest
+                    for extra in (0.0, RELEASE_TORSO_EXTRA_M):
+                        options.append(((rank, carry_yaw != 0.0, extra, round(carry_z, 2), route_length),
+                                        (offset, side, turned), under_top, carry_yaw, extra, start, xy, carry_z))
+        # the best slot, no turn, the torso no higher than the carry needs, the lowest carry, the shortest
+        options.sort(key=lambda o: o[0])
         tries, torso_ok, reach, out_of_reach, best_high = defaultdict(int), {}, {}, set(), None
-        for (offset, side, turned), under_top, carry_yaw, start, xy, carry_z in (o[1:] for o in options):
+        let_go_high = set()                              # slots (and base yaws) already planned with a high release
+        for (offset, side, turned), under_top, carry_yaw, extra, start, xy, carry_z in (o[1:] for o in options):
+            if (offset, side, turned, carry_yaw, extra) in let_go_high or (
+                    extra and (offset, side, turned, carry_yaw, 0.0) not in let_go_high):
+                continue                 # another route would end the same; the torso higher only to let go lower
             self.planner.check_deadline("planning the carry to the dropbox")
             torso = self._torso_for(carry_z)
+            if torso is not None and extra:
+                torso = round(torso + extra, 2) if torso + extra <= MAX_TORSO_LIFT_M + 1e-9 else None
             if torso is None:
                 self._why["carry too high"] += 1
                 continue
@@ -713,14 +725,18 @@ class PickPlaceExecutor:
                     # gripper's own yaw) and the top of it (on whatever was under it)
                     sides = footprint[::-1] if turned else footprint if drop_yaw != grip_yaw else (max(footprint),) * 2
                     plan = chain, lowered, (offset, side, *sides, under_top + height), torso, home, carry_yaw
+                    self.log.debug("carry plan: slot (%.2f, %.2f)%s, base at %.2f rad, let go %.2f m above what is "
+                                   "under it", offset, side, " turned" if turned else "", carry_yaw, fall)
                     if fall <= MAX_FALL_M:
                         return plan
                     # let go from higher only when no other slot lets it down: dropped from over the rim, a snack
                     # box bounced out of the box off earlier items, and an eraser off the box's floor (layouts_bench
                     # layouts 0 and 10)
                     self._why["high release"] += 1
-                    if best_high is None or fall < best_high[0]:
-                        best_high = (fall, plan)
+                    let_go_high.add((offset, side, turned, carry_yaw, extra))
+                    if best_high is None or fall < best_high[0] - 0.045:     # a release step lower, else the
+                        best_high = (fall, plan)                            # better slot, no turn first
+                    break
         return None if best_high is None else best_high[1]
 
     def _joint_carry(self, arm, q_start, q_over, hang, radius, max_tilt_rad=0.5, step_rad=0.05):
@@ -765,8 +781,10 @@ class PickPlaceExecutor:
 
     def _arrived(self, arm, q, doing, tol_rad=BLOCKED_RAD):
         """Raise _Abort when the arm stopped short of q: something the map does not show held it (a finger under a
-        side table the camera never saw had held one arm 1.9 rad short, and every later motion was planned from
-        where it was not)."""
+        side table the camera never saw had held one arm 1.9 rad short of its ready pose, and every later motion
+        was planned from where it was not). Checked where a motion must end where planned; not over the object,
+        where a finger brushing a neighbour's top had stopped the approach 0.33 rad short and the way down still
+        got there (scene 3 reversed, seed 1: 8 of 8 placed without the check there, 5 with it)."""
         off = float(np.max(np.abs(np.subtract(self.robot.arm_joint_values(arm), q))))
         if off > tol_rad:
             raise _Abort(f"the {arm} arm was blocked while {doing} ({off:.2f} rad short): something the collision "
@@ -784,7 +802,6 @@ class PickPlaceExecutor:
             self.robot.command_gripper(arm, plan.grasp.opening)
             yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + plan.approach[1:], self.descend_speed,
                                     free=True)
-            self._arrived(arm, plan.approach[-1], "reaching over the object")
             yield from self._follow(arm, plan.descend, self.approach_speed, free=True)
             out.phases["reach"] = out.phases.get("reach", 0.0) + self.sim.sim_time_s - t
             t = self.sim.sim_time_s
