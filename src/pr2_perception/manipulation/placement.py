@@ -6,9 +6,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-# Where along a dropbox's long axis (offset from its centre) the gripper can release, gripper down: measured for the
-# course's boxes at y = +-0.71 with the PR2 stand-in (x in [-0.10, 0.22] reachable at the carry heights);
-# drop_slots() ranks offsets per item.
+# Where along a dropbox's long axis (offset from its centre) the gripper can release, gripper down, with the robot
+# standing square to the table: measured for the course's boxes at y = +-0.71 with the PR2 stand-in (x in
+# [-0.10, 0.22] reachable at the carry heights). Beyond it the executor turns the base towards the box; drop_slots()
+# ranks offsets per item, these first.
 SLOT_RANGE = (-0.10, 0.22)
 
 

@@ -14,7 +14,9 @@ A pick: plan everything first (IK chains, collision checks: motion.py), within a
 pose fails before the arm moves; then unfold the arm out of its rest pose (motion.Unfold), turn the base when the
 object is out of the arm's reach from where the robot stands (the PR2 turns in place on its world joint), approach
 high above the object, open, come down, close, lift, turn back, carry round the shoulder to a free slot of the
-dropbox (placement.drop_slots), lower, open, and go back to rest the way it came. When the fingers close on nothing,
+dropbox (placement.drop_slots; for a slot beyond the arm's reach from where the robot stands, the base turns towards
+the box first), lower, open, and go back to rest the way it came. An arm that stops short of where leaving its rest
+pose should bring it (held by something the map does not show) ends the pick there. When the fingers close on nothing,
 the arm comes back up and tries the next grasp (the other axis of the footprint, or the other jaw). Every motion is
 position-motor targets stepped in simulation.
 
