@@ -401,24 +401,33 @@ def test_the_wrong_object_is_a_failure(scene1):
     _arm_home(sim, "right")
 
 
-def test_a_pick_beyond_the_arm_turns_the_base():
-    """soap2 at the far right corner of the table with the left arm into the left box: out of the arm's reach from
-    where the robot stands (no IK solution with the gripper down), picked with the base turned right."""
-    spec = SceneSpec.load(1)
-    spec = dataclasses.replace(spec, objects=(Placement(name="soap2", model="soap2", position=(0.75, -0.35, 0.61),
-                                                        yaw=0.4),))
-    with Simulator(seed=1) as sim:
+def _placed_soap2_alone(spec, seed, placed=None):
+    """Pick soap2 with the left arm into the left box in a world of its own (`placed`: what the executor is told is
+    in that box already); asserts it was placed and the robot came back to rest. (outcome, final object states)."""
+    with Simulator(seed=seed) as sim:
         sim.load_scene(spec)
         truth = true_surface_centroids(sim, sim.object_names())
-        executor = PickPlaceExecutor(sim)
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)     # as a loaded machine plans it too
+        if placed is not None:
+            executor._placed[(round(LEFT_BOX[0], 2), round(LEFT_BOX[1], 2))] = list(placed)
         try:
             out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX,
                                    perceived_map(sim, truth["soap2"]))
         finally:
             executor.close()
         assert out.success, out.message
-        assert out.base_yaw < 0 and out.knocked == []
         _arm_home(sim, "left")
+        return out, sim.object_states()
+
+
+def test_a_pick_beyond_the_arm_turns_the_base():
+    """soap2 at the far right corner of the table with the left arm into the left box: out of the arm's reach from
+    where the robot stands (no IK solution with the gripper down), picked with the base turned right."""
+    spec = SceneSpec.load(1)
+    spec = dataclasses.replace(spec, objects=(Placement(name="soap2", model="soap2", position=(0.75, -0.35, 0.61),
+                                                        yaw=0.4),))
+    out, _ = _placed_soap2_alone(spec, seed=1)
+    assert out.base_yaw < 0 and out.knocked == []
 
 
 def test_a_slot_beyond_the_reach_from_where_the_robot_stands_is_reached_turned():
@@ -427,23 +436,10 @@ def test_a_slot_beyond_the_reach_from_where_the_robot_stands_is_reached_turned()
     and the robot comes back to rest."""
     spec = SceneSpec.load(1)
     spec = dataclasses.replace(spec, objects=tuple(o for o in spec.objects if o.name == "soap2"))
-    with Simulator(seed=2) as sim:
-        sim.load_scene(spec)
-        truth = true_surface_centroids(sim, sim.object_names())
-        executor = PickPlaceExecutor(sim)
-        lo, hi = SLOT_RANGE
-        executor._placed[(round(LEFT_BOX[0], 2), round(LEFT_BOX[1], 2))] = [
-            ((lo + hi) / 2, 0.0, (hi - lo) / 2 + 0.06, 0.14, 0.12)]
-        try:
-            out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX,
-                                   perceived_map(sim, truth["soap2"]))
-        finally:
-            executor.close()
-        assert out.success, out.message
-        assert out.carry_yaw > 0 and out.knocked == []
-        soap2 = sim.object_states()["soap2"]
-        assert (soap2.aabb_min[0] + soap2.aabb_max[0]) / 2 < lo
-        _arm_home(sim, "left")
+    lo, hi = SLOT_RANGE
+    out, states = _placed_soap2_alone(spec, seed=2, placed=[((lo + hi) / 2, 0.0, (hi - lo) / 2 + 0.06, 0.14, 0.12)])
+    assert out.carry_yaw > 0 and out.knocked == []
+    assert (states["soap2"].aabb_min[0] + states["soap2"].aabb_max[0]) / 2 < lo
 
 
 def test_an_arm_held_up_by_something_the_map_does_not_show_fails_and_goes_home():
@@ -458,7 +454,7 @@ def test_an_arm_held_up_by_something_the_map_does_not_show_fails_and_goes_home()
         cmap = perceived_map(sim, truth["soap2"])
         block = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.05, 0.05, 0.05], physicsClientId=sim.client)
         p.createMultiBody(0, block, basePosition=[-0.14, 0.41, 0.95], physicsClientId=sim.client)
-        executor = PickPlaceExecutor(sim)
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
         try:
             out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX, cmap)
         finally:

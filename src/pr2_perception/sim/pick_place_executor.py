@@ -58,7 +58,8 @@ APPROACH_ABOVE_M = 0.08          # slow final descent over this height
 RELEASE_ABOVE_RIM_M = 0.04       # the held object's bottom this far above the dropbox rim when let go high
 RELEASE_GAP_M = 0.05             # ... or this far above what is under it in the box when let go low (preferred)
 MAX_FALL_M = 0.12                # a release from higher (more than two release steps) is taken only when
-#                                  no slot lets the item down further
+#                                  no slot lets the item down further,
+MAX_HIGH_RELEASE_PLANS = 6       # and at most this many such plans are made before the best of them is taken
 CARRY_CLEARANCE_M = 0.03         # the held object's bottom at least this far above the rim while carried in
 CARRY_HIT_TOLERANCE = 15       # perceived points a carry route may sweep (stray noise cells) and still count as free
 MAP_HIT_TOLERANCE = 2          # collision-map points (2 cm cells, noise filtered) a held object may sweep
@@ -736,10 +737,14 @@ class PickPlaceExecutor:
                     # layouts 0 and 10)
                     self._why["high release"] += 1
                     let_go_high.add((offset, side, turned, carry_yaw, extra))
-                    if best_high is None or fall < best_high[0] - 0.045:     # a release step lower, else the
-                        best_high = (fall, plan)                            # better slot, no turn first
+                    # the better slot (no turn first) unless another is clear of earlier items where it is not,
+                    # or lets go a release step lower
+                    if best_high is None or (under_top > 0, fall) < (best_high[0], best_high[1] - 0.045):
+                        best_high = (under_top > 0, fall, plan)
+                    if len(let_go_high) >= MAX_HIGH_RELEASE_PLANS:
+                        return best_high[2]      # planning time: each costs a carry, a lowering and a way home
                     break
-        return None if best_high is None else best_high[1]
+        return None if best_high is None else best_high[2]
 
     def _joint_carry(self, arm, q_start, q_over, hang, radius, max_tilt_rad=0.5, step_rad=0.05):
         """A joint path from q_start to q_over (straight, else RRT round the map's obstacles) along which the
