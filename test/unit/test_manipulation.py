@@ -465,6 +465,26 @@ def test_an_arm_held_up_by_something_the_map_does_not_show_fails_and_goes_home()
         _arm_home(sim, "left")
 
 
+def test_settling_stops_once_the_arm_has_stopped_short():
+    """An arm that cannot get where it was sent (here: past a joint limit) is waited for until it stops moving,
+    not for the whole max_s; one already there is not waited for."""
+    with Simulator(seed=0) as sim:
+        sim.load_scene(1)
+        mover = ArmMover(sim)
+        rest = sim.robot.arm_joint_values("left")
+        beyond = list(rest)
+        beyond[1] += 1.0                                  # the shoulder lift rests 0.05 rad from its limit
+        sim.robot.command_arm_joints("left", beyond)
+        start = sim.sim_time_s
+        run_steps(mover.settle("left", beyond, max_s=2.0))
+        assert sim.sim_time_s - start < 0.5
+        assert max(abs(a - b) for a, b in zip(sim.robot.arm_joint_values("left"), beyond)) > 0.5
+        here = sim.robot.arm_joint_values("left")
+        start = sim.sim_time_s
+        run_steps(mover.settle("left", here, max_s=2.0))
+        assert sim.sim_time_s - start < 0.05
+
+
 def _turned_scene(spec, yaw):
     """The scene with every fixture and object turned about the robot's axis by yaw (the same workcell, seen by a
     robot whose home heading is yaw)."""

@@ -456,14 +456,22 @@ class ArmMover:
         yield from self.settle(side, current, settle_tol, settle_max_s)
         return None
 
-    def settle(self, side, q, tol=0.01, max_s=1.0):
-        waited = 0.0
+    def settle(self, side, q, tol=0.01, max_s=1.0, stalled_rad_s=0.01, stalled_s=0.1):
+        """Step until the arm is within tol of q, max_s has passed, or it has stopped short: every joint slower
+        than stalled_rad_s for stalled_s (held by a contact, waiting longer brings it no closer; in
+        layouts_bench such waits had taken the whole max_s, 7 s in one layout)."""
+        waited, still = 0.0, 0.0
+        last = np.asarray(self.robot.arm_joint_values(side))
         while waited < max_s:
-            err = np.max(np.abs(np.asarray(self.robot.arm_joint_values(side)) - np.asarray(q)))
-            if err < tol:
+            if np.max(np.abs(last - np.asarray(q))) < tol:
                 return None
             yield self._step(self.CONTROL_DT)
             waited += self.CONTROL_DT
+            now = np.asarray(self.robot.arm_joint_values(side))
+            still = still + self.CONTROL_DT if np.max(np.abs(now - last)) < stalled_rad_s * self.CONTROL_DT else 0.0
+            last = now
+            if still >= stalled_s - 1e-9:
+                return None
         return None
 
     def turn(self, yaw, max_velocity=1.0, tol=0.005, max_s=3.0):
