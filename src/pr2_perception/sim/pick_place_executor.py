@@ -166,12 +166,13 @@ class _Plan:
     box_key: tuple
     torso: float = 0.0                     # torso lift for the carry (0: down)
     carry_yaw: float = 0.0                 # base yaw (relative to home) the carry and the release are made at
+    transit: int = 0                       # approach[:transit]: the planned path from ready to over the object
 
 
 class PickPlaceExecutor:
     def __init__(self, sim, logger=None, planning_budget_s=DEFAULT_PLANNING_BUDGET_S, speed_fraction=0.7,
-                 free_speed_fraction=1.0, descend_speed=0.25, approach_speed=0.08, lift_speed=0.2, carry_speed=0.35,
-                 release_speed=0.3):
+                 free_speed_fraction=1.0, transit_speed=0.5, descend_speed=0.25, approach_speed=0.08, lift_speed=0.2,
+                 carry_speed=0.35, release_speed=0.3):
         """planning_budget_s: wall time a request may spend planning its pick (None: unlimited); speed_fraction:
         of each joint's velocity limit while holding an object; free_speed_fraction: with empty hands.
         *_speed: tool speeds (m/s) of the Cartesian segments."""
@@ -182,7 +183,7 @@ class PickPlaceExecutor:
         self.world = PlanningWorld()
         self.planner = ArmPlanner(self.world.robot, self.world.client)
         self.mover = ArmMover(sim, speed_fraction)
-        self.descend_speed, self.approach_speed = descend_speed, approach_speed
+        self.transit_speed, self.descend_speed, self.approach_speed = transit_speed, descend_speed, approach_speed
         self.lift_speed, self.carry_speed, self.release_speed = lift_speed, carry_speed, release_speed
         self.free_speed_fraction = free_speed_fraction
         self._placed = defaultdict(list)         # dropbox (rounded place x, y) -> [drop_slots' placed items]
@@ -509,7 +510,7 @@ class PickPlaceExecutor:
                 continue
             over_box, lower, slot, torso, home, carry_yaw = carry
             return _Plan(plan, yaw, unfold, approach + down[1:], [down[-1]] + final[1:], lift, over_box, lower, home,
-                         slot, _box_key(box), torso, carry_yaw)
+                         slot, _box_key(box), torso, carry_yaw, len(approach))
         return None
 
     def _draw_in(self, arm, q_above, above, yaw, hang, length, radius_m=DRAW_IN_RADIUS_M):
@@ -778,13 +779,16 @@ class PickPlaceExecutor:
         return (yield from self.mover.follow(arm, qs, cartesian_speed=speed, tool_path=tool, monitor=monitor,
                                              speed_fraction=self.free_speed_fraction if free else None))
 
-    def _leave_rest(self, arm, unfold):
+    def _leave_rest(self, arm, unfold, then_yaw=0.0):
+        """Unfold, then turn straight on to then_yaw (relative to home), the pick's base turn: the arc from the
+        unfold's turn back to home and the one from home to the pick's turn were each checked with the arm at
+        ready, and the one turn lies within them (one stop fewer)."""
         yaw0 = self.robot.world_yaw()
         yield from self.mover.turn(yaw0 + unfold.turn)
         yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm), list(unfold.exit)]
                                      + [list(q) for q in unfold.path[1:]], speed_fraction=self.free_speed_fraction)
         self._arrived(arm, unfold.ready, "leaving its rest pose")
-        yield from self.mover.turn(yaw0)
+        yield from self.mover.turn(yaw0 + then_yaw)
 
     def _arrived(self, arm, q, doing, tol_rad=BLOCKED_RAD):
         """Raise _Abort when the arm stopped short of q: something the map does not show held it (a finger under a
@@ -799,16 +803,19 @@ class PickPlaceExecutor:
 
     def _run(self, out, arm, pick, place, perceived, plan, state):
         t = self.sim.sim_time_s
-        yield from self._leave_rest(arm, plan.unfold)
-        if plan.base_yaw:
-            yield from self.mover.turn(self._home_yaw + plan.base_yaw)
+        yield from self._leave_rest(arm, plan.unfold, plan.base_yaw)
         out.base_yaw, out.carry_yaw = plan.base_yaw, plan.carry_yaw
         attempt = 0
         while True:
             out.grasp, out.attempts = plan.grasp, attempt + 1
             self.robot.command_gripper(arm, plan.grasp.opening)
-            yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + plan.approach[1:], self.descend_speed,
+            # over the object along the planned path (high above the table: the way down to it starts as high as
+            # the arm reaches), then straight down to just above it
+            transit = plan.approach[:plan.transit]
+            yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + transit[1:], self.transit_speed,
                                     free=True)
+            yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + plan.approach[len(transit):],
+                                    self.descend_speed, free=True)
             yield from self._follow(arm, plan.descend, self.approach_speed, free=True)
             out.phases["reach"] = out.phases.get("reach", 0.0) + self.sim.sim_time_s - t
             t = self.sim.sim_time_s
