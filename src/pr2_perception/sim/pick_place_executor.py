@@ -779,16 +779,13 @@ class PickPlaceExecutor:
         return (yield from self.mover.follow(arm, qs, cartesian_speed=speed, tool_path=tool, monitor=monitor,
                                              speed_fraction=self.free_speed_fraction if free else None))
 
-    def _leave_rest(self, arm, unfold, then_yaw=0.0):
-        """Unfold, then turn straight on to then_yaw (relative to home), the pick's base turn: the arc from the
-        unfold's turn back to home and the one from home to the pick's turn were each checked with the arm at
-        ready, and the one turn lies within them (one stop fewer)."""
+    def _leave_rest(self, arm, unfold):
         yaw0 = self.robot.world_yaw()
         yield from self.mover.turn(yaw0 + unfold.turn)
         yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm), list(unfold.exit)]
                                      + [list(q) for q in unfold.path[1:]], speed_fraction=self.free_speed_fraction)
         self._arrived(arm, unfold.ready, "leaving its rest pose")
-        yield from self.mover.turn(yaw0 + then_yaw)
+        yield from self.mover.turn(yaw0)
 
     def _arrived(self, arm, q, doing, tol_rad=BLOCKED_RAD):
         """Raise _Abort when the arm stopped short of q: something the map does not show held it (a finger under a
@@ -803,7 +800,9 @@ class PickPlaceExecutor:
 
     def _run(self, out, arm, pick, place, perceived, plan, state):
         t = self.sim.sim_time_s
-        yield from self._leave_rest(arm, plan.unfold, plan.base_yaw)
+        yield from self._leave_rest(arm, plan.unfold)
+        if plan.base_yaw:
+            yield from self.mover.turn(self._home_yaw + plan.base_yaw)
         out.base_yaw, out.carry_yaw = plan.base_yaw, plan.carry_yaw
         attempt = 0
         while True:
