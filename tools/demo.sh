@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # `make demo`: train a model if there is none, run each scene through ROS (pr2_sim + perception_node via
 # pick_place_project.launch), wait for output_<n>.yaml, then score everything against the simulator's truth.
-# Variables: MODEL= (an existing model), MODELS_DIR= (another model library), CAPTURES= (per object, default 50),
+# Variables: MODEL= (an existing model), MODELS_DIR= (another model library), CAPTURES= (per object, default 100),
 # SCENES= (default "1 2 3"), RESULTS= (default results/), JOBS= (capture processes, default 2),
 # SCENE_TIMEOUT= (seconds per scene, default 420), EXECUTE= (1: pick and place after the YAML, default; 0: YAML only),
 # LAYOUT= (a seed: that random layout, pr2_perception.sim.layouts, instead of the scenes; its test_scene_num is
@@ -14,7 +14,7 @@ cd "$(dirname "$0")/.."
 source tools/env.sh
 RESULTS=$(realpath -m "${RESULTS:-results}")
 MODEL=$(realpath -m "${MODEL:-$RESULTS/model.npz}")
-CAPTURES=${CAPTURES:-50}
+CAPTURES=${CAPTURES:-100}
 WORLDS=${WORLDS:-}
 if [ -n "$WORLDS" ]; then SCENES=${SCENES:-}; else SCENES=${SCENES:-1 2 3}; fi
 JOBS=${JOBS:-2}

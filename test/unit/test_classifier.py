@@ -96,7 +96,8 @@ def test_estimator_contract():
     assert ObjectClassifier().kernel == "linear"  # one default kernel, the one train_svm.py uses
     copy = clone(classifier).set_params(C=4.0)
     assert copy.C == 4.0 and classifier.C == 2 and copy.kernel == "rbf"
-    learned = ("pipeline_", "classes_", "training_X_", "training_y_", "class_trees_", "novelty_threshold_")
+    learned = ("pipeline_", "classes_", "training_X_", "training_y_", "class_trees_", "novelty_threshold_",
+               "novelty_neighbour_")
     assert not any(hasattr(classifier, name) for name in learned)
     assert classifier.fit(X, y) is classifier
     assert all(hasattr(classifier, name) for name in learned)
@@ -119,6 +120,22 @@ def test_novel_clusters_are_told_from_known_ones(trained, tabletop_set):
     assert (rejected == UNKNOWN_LABEL).mean() > 0.9 and (confidence[rejected == UNKNOWN_LABEL] == 0).all()
     off = ObjectClassifier(config, novelty_margin=0, size_ratio=0).fit(X, y)
     assert not off.novel(far, off.predict(far)).any()
+
+
+def test_novelty_threshold_does_not_shrink_with_more_training_samples():
+    """Colour histograms of one object vary along few directions, so the nearest training sample gets nearer as
+    captures grow (here two: 400 samples a class put the nearest at half the distance 100 do), and with it a
+    nearest-neighbour threshold; a cluster's own sampling noise does not shrink. The k-th neighbour, one more per
+    50 samples, keeps the threshold where fewer samples put it."""
+    def thresholds(n):
+        rng = np.random.default_rng(n)
+        plane = rng.uniform(0, 1, size=(3 * n, 2)) + np.repeat([0.0, 2.0, 4.0], n)[:, None]
+        X = plane @ np.random.default_rng(0).normal(size=(2, SMALL_CONFIG.n_features))   # a 2-D sheet
+        fitted = ObjectClassifier(SMALL_CONFIG, size_ratio=0).fit(X, np.repeat(["soap", "glue", "book"], n))
+        return np.array([fitted.novelty_threshold_[label] for label in ("soap", "glue", "book")])
+
+    ratio = thresholds(400) / thresholds(100)      # a 99th percentile is noisy: the mean over the three classes
+    assert 0.8 < ratio.mean() < 1.25, ratio         # (the nearest neighbour's: 0.49)
 
 
 def test_larger_than_trained_allows_a_margin(trained, tabletop_set):

@@ -28,7 +28,8 @@ def build_parser():
                              "default: config/pick_list_3.yaml (all eight objects)")
     parser.add_argument("--models-dir", action="append", default=[], metavar="DIR",
                         help="in-process: a model library searched before the built-in one (repeatable)")
-    parser.add_argument("--captures", type=int, default=50, help="valid samples per model (default %(default)s)")
+    parser.add_argument("--captures", type=int, default=CaptureSettings.captures,
+                        help="valid samples per model (default %(default)s)")
     parser.add_argument("--max-tries", type=int, default=DEFAULT_MAX_TRIES,
                         help="attempts per capture before giving it up (default %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="in-process: orientations and noise (default 0)")

@@ -16,8 +16,9 @@ seed's: StandardScaler on the raw features.
 An SVM answers with one of the classes it knows, whatever it is shown, and Platt's probabilities can be high for a
 cluster far from all training data. So fit() also learns what the training set looks like, and novel() tells a
 cluster that is unlike everything of its predicted class: (1) its colour histograms, standardised on the training
-set (raw bins: here an empty bin blown up is what tells a new colour), are farther from the class's nearest
-training sample than novelty_margin x the class's own 99th-percentile nearest-neighbour distance; (2) with shape
+set (raw bins: here an empty bin blown up is what tells a new colour), are farther from the class's k-th nearest
+training sample than novelty_margin x the class's own 99th-percentile k-th-neighbour distance (k: one per 50
+samples of the class, novelty_neighbour(), so the threshold does not shrink as captures grow); (2) with shape
 features, its extents exceed the class's largest training extents by more than size_ratio and size_margin_m (two
 objects merged into one cluster, two copies of one side by side; measured on touching and 0.5-1 cm layouts, a single
 object's extents reach at most 0.99 of its class's largest, merged clusters 1.15-1.44 at the 10th-50th
@@ -120,11 +121,14 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
         self.colour_scaler_ = StandardScaler().fit(colour)
         scaled = self.colour_scaler_.transform(colour)
         self.class_trees_, self.novelty_threshold_, self.max_extents_ = {}, {}, {}
+        self.novelty_neighbour_ = {}
         for label in self.classes_:
             rows = scaled[y == label]
             tree = cKDTree(rows)
-            nearest = tree.query(rows, k=2)[0][:, 1] if len(rows) > 1 else np.zeros(1)
+            k = novelty_neighbour(len(rows))
+            nearest = tree.query(rows, k=k + 1)[0][:, k] if len(rows) > k else np.zeros(1)
             self.class_trees_[label] = tree
+            self.novelty_neighbour_[label] = k
             self.novelty_threshold_[label] = float(np.quantile(nearest, 0.99))
             if self.features_.include_shape:   # extents: the first 3 of the 6 shape features, at the end
                 self.max_extents_[label] = X[y == label, -6:-3].max(axis=0)
@@ -139,7 +143,8 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
             if label not in self.class_trees_:
                 continue   # unknown already
             if self.novelty_margin:
-                distance = self.class_trees_[label].query(scaled[i], k=1)[0]
+                k = self.novelty_neighbour_[label]
+                distance = self.class_trees_[label].query(scaled[i], k=[k])[0][0]
                 out[i] |= distance > self.novelty_margin * self.novelty_threshold_[label]
             if self.max_extents_ and self.size_ratio:
                 limit = self.max_extents_[label] * self.size_ratio + self.size_margin_m
@@ -240,6 +245,17 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
             raise ValueError(f"{folds}-fold cross-validation needs >= {folds} samples per class; "
                              f"{names[counts.argmin()]!r} has {counts.min()}")
         return X, y
+
+
+NOVELTY_SAMPLES_PER_NEIGHBOUR = 50
+
+
+def novelty_neighbour(n_samples):
+    """Which neighbour novel() measures to, for a class of n_samples training samples: the k-th nearest, one more
+    per NOVELTY_SAMPLES_PER_NEIGHBOUR samples. The nearest-neighbour distance shrinks as a class gets more samples
+    (and with it the threshold), while a cluster's own sampling noise (a sliver of 10-30 voxels) does not; the k-th
+    keeps the same typical spacing however many captures trained the model."""
+    return max(1, int(round(n_samples / NOVELTY_SAMPLES_PER_NEIGHBOUR)))
 
 
 def histogram_width(config):

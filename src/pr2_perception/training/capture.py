@@ -51,7 +51,9 @@ class CaptureSettings(Checked):
     error = ConfigError
 
     models: Tuple[str, ...] = spec(nonempty=True)
-    captures: int = spec(50, ge=1)                    # valid samples wanted per model
+    # valid samples wanted per model: 100 told the look-alike pair apart in partly hidden views where 50 missed
+    # 3-4 in 50 (bench/novel_objects_bench.py); 150 was no better
+    captures: int = spec(100, ge=1)
     max_tries: int = spec(DEFAULT_MAX_TRIES, ge=1)    # attempts per capture before it counts as failed
     seed: int = spec(0, ge=0)
     models_dirs: Tuple[str, ...] = ()
