@@ -96,3 +96,21 @@ def test_the_robots_own_base_seen_in_a_look_is_not_an_obstacle():
     other = CollisionMap()
     other.add_surroundings(seen_turned, 0.0)      # the same points, said to be seen facing ahead: not its base
     assert (np.abs(other.surroundings[:, 2] - 0.31) < 0.1).sum() > 0
+
+
+def test_each_area_keeps_its_latest_look():
+    """Looks at two headings both stay (the wing behind the robot is still there); a new look at one heading
+    replaces that heading's last one only (an object picked there is gone)."""
+    cmap = CollisionMap()
+    left_table, right_table = blob((0.0, 0.7, 0.55), n=2000), blob((0.0, -0.7, 0.55), n=2000, seed=4)
+    left_table[:, 2] = right_table[:, 2] = 0.55                # flat tops
+    cmap.set_seen(left_table, [("book", 0.9, blob((0.0, 0.7, 0.62), seed=5))], area=90)
+    cmap.set_seen(right_table, [("soap", 0.9, blob((0.0, -0.7, 0.62), seed=6))], area=-90)
+    near = lambda pts, c: (np.linalg.norm(pts[:, :3] - np.array(c), axis=1) < 0.03).sum()  # noqa: E731
+    pts = cmap.without("nothing")
+    assert near(pts, (0.0, 0.7, 0.62)) > 0 and near(pts, (0.0, -0.7, 0.62)) > 0
+    assert [label for label, _, _ in cmap.objects] == ["book", "soap"]
+    cmap.set_seen(left_table, [], area=90)                    # the book picked
+    pts = cmap.without("nothing")
+    assert near(pts, (0.0, 0.7, 0.62)) == 0 and near(pts, (0.0, -0.7, 0.62)) > 0
+    assert near(pts, (0.0, 0.7, 0.55)) > 0                    # its table stays

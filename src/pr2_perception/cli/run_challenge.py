@@ -105,6 +105,9 @@ def main(argv=None):
             frame = sim.capture()
             recognition = recognizer.recognize(to_heading_frame(frame.points, reached))
             views.append(seen_in_world(recognition, reached))
+            if recognition.pipeline is not None:   # the wing seen here stays in the map while facing the other
+                cmap.set_seen(to_world_frame(recognition.pipeline.table, reached),
+                              [(o.label, o.confidence, o.points) for o in views[-1]], area=heading)
             annotate(frame, recognition, results / f"challenge_{heading:+.0f}deg.png", camera.width)
             print(f"heading {heading:+.0f} deg: " + (", ".join(f"{o.label} {o.confidence:.2f}"
                                                              for o in recognition.objects) or "nothing")
@@ -145,8 +148,8 @@ def main(argv=None):
 def pick_everything(sim, recognizer, scene_num, pick_list, dropboxes, args, cmap):
     """Facing each heading in turn: recognise afresh, ask the session for the first pending item seen, pick it
     with the robot's home at that heading, until nothing pending is seen there. The map: the surroundings seen at
-    the start plus this heading's table (all its planes) and objects, the target left out. Returns the session and
-    the outcomes and the items in their correct box at the end."""
+    the start plus each heading's latest look (its table, all planes, and objects), the target left out. Returns
+    the session and the outcomes and the items in their correct box at the end."""
     session = PickSession(scene_num, pick_list, dropboxes, max_attempts=args.max_attempts)
     outcomes = []
     executor = PickPlaceExecutor(sim, planning_budget_s=args.planning_budget_s or None)
@@ -158,12 +161,13 @@ def pick_everything(sim, recognizer, scene_num, pick_list, dropboxes, args, cmap
                 if recognition.pipeline is None or not len(recognition.pipeline.table):
                     break
                 seen = seen_in_world(recognition, yaw)
+                # this heading's latest look replaces its last one; the other headings' stay (the wing behind)
+                cmap.set_seen(to_world_frame(recognition.pipeline.table, yaw),
+                              [(o.label, o.confidence, o.points) for o in seen], area=heading)
                 detections = [Detection(o.label, o.points, o.confidence) for o in seen]
                 request = session.next_request(detections)
                 if request is None:
                     break
-                cmap.set_seen(to_world_frame(recognition.pipeline.table, yaw),
-                              [(o.label, o.confidence, o.points) for o in seen])
                 target = max((d for d in detections if d.label == request.object_name), key=lambda d: d.confidence)
                 out = executor.execute(request.object_name, request.arm_name, request.pick_position,
                                        request.place_position, cmap.without(request.object_name)[:, :3],

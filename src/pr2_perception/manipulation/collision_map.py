@@ -1,7 +1,7 @@
 """The collision map for the motion planner (/pr2/3d_map/points): the table, the side tables and dropboxes the robot
 turned to see, and every recognised object except the one about to be picked (the planner must be allowed to touch
 it). Everything in it comes from the head camera; the planner knows nothing else about the workcell."""
-from typing import List, Tuple
+from typing import Dict, List, Tuple
 
 import numpy as np
 
@@ -48,9 +48,21 @@ class CollisionMap:
         # heading of the look is cut out (nothing else can stand there)
         self.base_half_width_m = base_half_width_m
         self.base_top_m = base_top_m
-        self.table = _EMPTY
-        self.objects: List[Tuple[str, float, np.ndarray]] = []   # (label, confidence, points)
+        # per area (a heading the robot looked at; None: the one in front) its latest look: (table, objects), the
+        # objects as (label, confidence, points)
+        self._seen: Dict[object, Tuple[np.ndarray, List[Tuple[str, float, np.ndarray]]]] = {}
         self.surroundings = _EMPTY
+
+    @property
+    def table(self):
+        """The table points of every area's latest look."""
+        tables = [table for table, _ in self._seen.values()]
+        return np.vstack(tables) if tables else _EMPTY
+
+    @property
+    def objects(self) -> List[Tuple[str, float, np.ndarray]]:
+        """(label, confidence, points) of every area's latest look."""
+        return [o for _, objects in self._seen.values() for o in objects]
 
     def set_scene(self, recognition):
         """The table and the objects of one recognition (pr2_perception.recognition.Recognition)."""
@@ -59,11 +71,13 @@ class CollisionMap:
         self.set_seen(recognition.pipeline.table, [(o.label, o.confidence, o.full_cluster)
                                                    for o in recognition.objects])
 
-    def set_seen(self, table_points, objects):
+    def set_seen(self, table_points, objects, area=None):
         """The table and the objects ((label, confidence, points), ...) of one look, already in the map's frame
-        (a recognition made in another frame, turned back: the challenge world's headings)."""
-        self.table = thin(table_points, self.leaf_size_m)
-        self.objects = [(label, confidence, thin(points, self.leaf_size_m)) for label, confidence, points in objects]
+        (a recognition made in another frame, turned back: the challenge world's headings). It replaces the last
+        look at the same `area` and keeps the others': a robot facing one wing of a table still has the wing
+        behind it in the map."""
+        objects = [(label, confidence, thin(points, self.leaf_size_m)) for label, confidence, points in objects]
+        self._seen[area] = (thin(table_points, self.leaf_size_m), objects)
 
     def add_surroundings(self, points, robot_yaw_rad=0.0):
         """A raw cloud taken while turned to robot_yaw_rad (side tables, dropboxes): floor, far, sparse (noise)
@@ -86,21 +100,28 @@ class CollisionMap:
         """Everything, minus the most confident object labelled target_label (the one the pick goes for). Over
         the table only the latest recognition counts: what the clouds taken turned showed there (objects since
         picked, moved) is left out."""
-        target = max((i for i, o in enumerate(self.objects) if o[0] == target_label),
-                     key=lambda i: self.objects[i][1], default=None)
+        objects = self.objects
+        target = max((i for i, o in enumerate(objects) if o[0] == target_label),
+                     key=lambda i: objects[i][1], default=None)
         parts = [self.table, self._surroundings_off_table()]
-        parts += [pts for i, (_, _, pts) in enumerate(self.objects) if i != target]
+        parts += [pts for i, (_, _, pts) in enumerate(objects) if i != target]
         return np.vstack(parts) if parts else _EMPTY
 
     def _surroundings_off_table(self):
-        if not len(self.table) or not len(self.surroundings):
-            return self.surroundings
-        leaf = self.leaf_size_m
-        cells = np.floor(self.table[:, :2] / leaf).astype(np.int64)
-        near = {(int(i) + di, int(j) + dj) for i, j in np.unique(cells, axis=0) for di in (-1, 0, 1)
-                for dj in (-1, 0, 1)}
-        top = float(np.median(self.table[:, 2]))
+        """The surroundings minus what stands over a table a look has seen since: over each look's table, above
+        its top (the median height of that look's table points)."""
         sur = self.surroundings
-        over = np.fromiter(((int(i), int(j)) in near for i, j in np.floor(sur[:, :2] / leaf).astype(np.int64)),
-                           dtype=bool, count=len(sur))
-        return sur[~(over & (sur[:, 2] > top + leaf / 2))]
+        if not len(sur):
+            return sur
+        leaf = self.leaf_size_m
+        sur_cells = np.floor(sur[:, :2] / leaf).astype(np.int64)
+        stale = np.zeros(len(sur), dtype=bool)
+        for table, _ in self._seen.values():
+            if not len(table):
+                continue
+            cells = np.floor(table[:, :2] / leaf).astype(np.int64)
+            near = {(int(i) + di, int(j) + dj) for i, j in np.unique(cells, axis=0) for di in (-1, 0, 1)
+                    for dj in (-1, 0, 1)}
+            over = np.fromiter(((int(i), int(j)) in near for i, j in sur_cells), dtype=bool, count=len(sur))
+            stale |= over & (sur[:, 2] > float(np.median(table[:, 2])) + leaf / 2)
+        return sur[~stale]

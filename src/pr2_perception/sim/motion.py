@@ -61,6 +61,10 @@ class Unfold:
 _UNFOLDS = ((0.95, 2.2, -0.3), (0.95, 2.28, -0.3), (1.0, 2.2, -0.3), (0.9, 2.28, -0.3), (0.95, 2.2, -0.45),
             (1.1, 2.2, -0.3))
 _READY_TOOL = ((0.25, 0.35, 0.95), (0.1, 0.4, 0.95), (0.2, 0.3, 1.0))
+# When none of those is clear (the challenge world: facing one wing of its table, the other is right behind the
+# robot, where the upper arm swings out), the same unfolds with the robot first turned a quarter or half round more,
+# so that what is behind it is open floor; it then turns back with the arm at ready, the sweep checked like the rest.
+_UNFOLD_OFFSETS = (0.0, -math.pi / 2, math.pi / 2, math.pi)
 
 
 class PlanningTimeout(Exception):
@@ -156,23 +160,23 @@ class ArmPlanner:
         yaw0 = self.robot.world_yaw()
         saved = self._save(side)
         try:
-            for turn, pan, lift in _UNFOLDS:
+            for offset, (turn, pan, lift) in ((o, u) for o in _UNFOLD_OFFSETS for u in _UNFOLDS):
                 self.check_deadline("unfolding the arm")
+                turn = sign * turn + offset
                 exit_q = list(rest)
                 exit_q[0], exit_q[1] = sign * pan, lift
-                if not self.turn_clear(side, rest, yaw0, yaw0 + sign * turn, fixtures, margin_m):
+                if not self.turn_clear(side, rest, yaw0, yaw0 + turn, fixtures, margin_m):
                     continue
-                with self.at_yaw(yaw0 + sign * turn):
+                with self.at_yaw(yaw0 + turn):
                     if hits(exit_q) is not None or self._edge_hits(hits, rest, exit_q, 0.05) is not None:
                         continue
                 for tool in _READY_TOOL:
                     with self.at_yaw(yaw0):
                         ready = self.ik_from(side, rest, (tool[0], sign * tool[1], tool[2]), GRIPPER_DOWN,
                                              random_seeds=40)
-                    if ready is None or not self.turn_clear(side, ready, yaw0 + sign * turn, yaw0, fixtures,
-                                                            margin_m):
+                    if ready is None or not self.turn_clear(side, ready, yaw0 + turn, yaw0, fixtures, margin_m):
                         continue
-                    with self.at_yaw(yaw0 + sign * turn):
+                    with self.at_yaw(yaw0 + turn):
                         # of a few seeds' paths, the one whose gripper stays highest: the map holds only what the
                         # camera saw, and it saw nothing under the side tables' tops behind the robot (seed 0's
                         # path hooked a finger under one there in layouts_bench layout 10; the others kept the
@@ -183,7 +187,7 @@ class ArmPlanner:
                         path = max(paths, key=lambda q: self.tool_positions(side, densify(q, 0.05))[:, 2].min()) \
                             if paths else None
                     if path is not None:
-                        return Unfold(sign * turn, tuple(exit_q), tuple(tuple(q) for q in path))
+                        return Unfold(turn, tuple(exit_q), tuple(tuple(q) for q in path))
             return None
         finally:
             self._restore(side, saved)
