@@ -69,3 +69,17 @@ def test_points_share_a_voxel_and_bad_points_are_ignored(world):
     assert len(world.voxels) == 1
     world.set_map(np.zeros((0, 3)))
     assert len(world.voxels) == 0 and len(world.obstacles) == 0
+
+
+def test_unused_voxels_wait_apart_far_below_the_world(world):
+    """Voxel bodies not in the current map are parked far below, each on its own spot: piled on one point, their
+    identical boxes make pybullet's broadphase degenerate (creating 8000 took 25 times as long; the challenge
+    world's first map, 42 s)."""
+    rng = np.random.default_rng(0)
+    world.set_map(np.column_stack([rng.uniform(-1, 1, 600), rng.uniform(0.6, 1.5, 600), rng.uniform(0.5, 1, 600)]))
+    assert len(world.voxels) > 500
+    world.set_map([(1.0, 1.0, 0.8)])
+    parked = np.array([p.getBasePositionAndOrientation(b, physicsClientId=world.client)[0]
+                       for b in world._bodies[1:]])
+    assert (parked[:, 2] < -50).all()
+    assert len(np.unique(np.round(parked[:, :2], 3), axis=0)) == len(parked)

@@ -22,7 +22,11 @@ import pybullet as p
 
 from .robot import Pr2Standin
 
-_PARKED = (0.0, 0.0, -100.0)          # where unused voxel bodies wait
+def _parked(body):
+    """Where an unused voxel body waits: far below the world, each on its own spot. Piled on one point, their
+    identical boxes make pybullet's broadphase tree degenerate: creating 8000 took 3.9 s instead of 0.15, and the
+    challenge world's first map (both wings of its table) 42 s."""
+    return (0.1 * (body % 256), 0.1 * (body // 256), -100.0)
 
 
 class VoxelObstacles:
@@ -102,14 +106,15 @@ class PlanningWorld:
             order = np.concatenate([np.flatnonzero(~touching), np.flatnonzero(touching)])
             self._bodies[:len(order)] = [self._bodies[k] for k in order]
             for body in self._bodies[len(self.voxels):len(order)]:
-                p.resetBasePositionAndOrientation(body, _PARKED, (0, 0, 0, 1), physicsClientId=self.client)
+                p.resetBasePositionAndOrientation(body, _parked(body), (0, 0, 0, 1), physicsClientId=self.client)
             self._in_use = len(self.voxels)
 
     def _place(self, centres):
         """Voxel bodies at `centres` (reusing the existing ones), the rest parked out of the way."""
         missing = len(centres) - len(self._bodies)
         if missing > 0:
-            made = p.createMultiBody(0, self._shape, batchPositions=[list(_PARKED)] * missing,
+            first = p.getNumBodies(physicsClientId=self.client)   # the ids the batch gets, in order
+            made = p.createMultiBody(0, self._shape, batchPositions=[_parked(first + k) for k in range(missing)],
                                      physicsClientId=self.client)
             made = list(made) if isinstance(made, (list, tuple)) else [made]
             self._bodies += made
@@ -117,7 +122,7 @@ class PlanningWorld:
         for body, c in zip(self._bodies, centres):
             p.resetBasePositionAndOrientation(body, c.tolist(), (0, 0, 0, 1), physicsClientId=self.client)
         for body in self._bodies[len(centres):self._in_use]:
-            p.resetBasePositionAndOrientation(body, _PARKED, (0, 0, 0, 1), physicsClientId=self.client)
+            p.resetBasePositionAndOrientation(body, _parked(body), (0, 0, 0, 1), physicsClientId=self.client)
         self._in_use = len(centres)
 
     def _base_cylinder(self):
