@@ -22,6 +22,7 @@ import pybullet as p
 
 from .robot import Pr2Standin
 
+
 def _parked(body):
     """Where an unused voxel body waits: far below the world, each on its own spot. Piled on one point, their
     identical boxes make pybullet's broadphase tree degenerate: creating 8000 took 3.9 s instead of 0.15, and the
