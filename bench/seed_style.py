@@ -8,8 +8,9 @@ stage clouds converted back to ROS messages, and per cluster: extract, pcl_to_ro
 (read_points loop, the course's matplotlib HSV per point), normals and compute_normal_histograms (read_points loop).
 
 The geometric stages are the same code as ours (the library backend, the voxel grid, the clustering) and so are
-the normals (the backend's; the seed called the feature_extractor service, a ROS round trip per cluster left out
-here, so the seed-style time is a lower bound). Its 192 histogram features get the 6 shape features appended so the
+the normals: PCL's NormalEstimation through python-pcl where it is installed (Debian 12), as the seed's
+feature_extractor service computed them, else ours (get_normals); the service's ROS round trip per cluster is left
+out, so the seed-style time is a lower bound. Its 192 histogram features get the 6 shape features appended so the
 project's classifier can label the clusters; that costs microseconds.
 """
 import io
@@ -23,7 +24,7 @@ from sensor_msgs.msg import PointCloud2, PointField
 
 from pr2_perception.perception.backends import get_backend
 from pr2_perception.perception.clustering import euclidean_clusters
-from pr2_perception.perception.features import compute_shape_features
+from pr2_perception.perception.features import compute_shape_features, get_normals
 from pr2_perception.perception.voxels import voxel_grid
 
 try:
@@ -53,6 +54,19 @@ def pcl_to_ros(points):
         buffer.append(struct.pack("ffffBBBBIII", x, y, z, 1.0, b, g, r, 0, 0, 0, 0))
     return PointCloud2(height=1, width=len(points), fields=fields, is_bigendian=False, point_step=32,
                        row_step=32 * len(points), is_dense=False, data=b"".join(buffer))
+
+
+def get_seed_normals(points):
+    """The seed's get_normals minus its ROS service call: PCL's NormalEstimation, radius 0.03, towards the camera."""
+    camera = np.array([0.015, 0.022, 1.38], dtype=np.float32)
+    if pcl is None:
+        return get_normals(points, radius_m=0.03, viewpoint=camera)
+    xyz = np.ascontiguousarray(points[:, :3], dtype=np.float32)
+    estimation = pcl.PointCloud(xyz).make_NormalEstimation()
+    estimation.set_RadiusSearch(0.03)
+    normals = estimation.compute().to_array()[:, :3]
+    normals[np.einsum("ij,ij->i", normals, camera - xyz) < 0] *= -1   # python-pcl has no setViewPoint
+    return normals
 
 
 def float_to_rgb(value):
@@ -126,7 +140,7 @@ class SeedStylePipeline:
             pcl_cluster = objects[indices]
             ros_cluster = pcl_to_ros(pcl_cluster)
             chists = compute_color_histograms(ros_cluster, using_hsv=True)
-            normals = b.estimate_normals(ros_to_pcl(ros_cluster), 0.03, 0, (0.015, 0.022, 1.38))
+            normals = get_seed_normals(ros_to_pcl(ros_cluster))
             nhists = compute_normal_histograms(normals)
             feature = np.concatenate([chists, nhists, compute_shape_features(pcl_cluster)])
             labels.append(str(self.classifier.predict(feature[None, :])[0]))

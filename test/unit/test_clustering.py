@@ -3,7 +3,7 @@ python-pcl's EuclideanClusterExtraction where it is installed."""
 import numpy as np
 import pytest
 
-from pr2_perception.perception.clustering import euclidean_clusters
+from pr2_perception.perception.clustering import euclidean_clusters, neighbour_pairs, pairs_within
 
 
 def _lattice_blob(center, shape, spacing, rng):
@@ -59,3 +59,20 @@ def test_same_clusters_as_pcl(frame_by_name, traced_run, default_config_path, lo
     assert [len(c) for c in ours] == [len(c) for c in theirs] and len(ours) >= 5
     for a, b in zip(ours, theirs):
         np.testing.assert_array_equal(a, b)
+
+
+def test_neighbour_pairs_and_pairs_within_a_smaller_radius():
+    rng = np.random.default_rng(3)
+    xyz = rng.uniform(0, 0.2, size=(600, 3))
+    gaps = np.linalg.norm(xyz[:, None] - xyz[None], axis=2)
+    for radius in (0.03, 0.02):
+        expected = {(i, j) for i, j in zip(*np.nonzero(np.triu(gaps <= radius, 1)))}
+        assert {tuple(p) for p in neighbour_pairs(xyz, radius).tolist()} == expected
+        within = pairs_within(xyz, neighbour_pairs(xyz, 0.04), radius)
+        assert {tuple(p) for p in within.tolist()} == expected and len(within) == len(expected)
+    assert neighbour_pairs(np.empty((0, 3)), 0.02).shape == (0, 2)
+    pairs = neighbour_pairs(xyz, 0.02)
+    np.testing.assert_array_equal(np.sort(np.concatenate(euclidean_clusters(xyz, 0.02, 1, 600, pairs))),
+                                  np.arange(600))
+    assert [len(c) for c in euclidean_clusters(xyz, 0.02, 1, 600, pairs)] == \
+        [len(c) for c in euclidean_clusters(xyz, 0.02, 1, 600)]

@@ -8,6 +8,7 @@ import pickle
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 from sklearn.base import clone
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
@@ -22,6 +23,7 @@ from pr2_perception.perception.features import (
     compute_normal_histograms, compute_shape_features, extract_features, extract_features_of_clusters,
     feature_names, get_normals,
 )
+from pr2_perception.perception.normals import estimate_normals
 from pr2_perception.perception.pipeline import PerceptionPipeline
 from pr2_perception.sim.synthetic import Box, render_tabletop
 
@@ -142,17 +144,17 @@ def test_no_valid_normals_gives_zeros():
 
 # --- normals ---
 
-def test_plane_normals_face_up_towards_the_camera(backend):
-    normals = backend.estimate_normals(_plane(), 0.03, 0, HEAD_CAMERA_XYZ)
+def test_plane_normals_face_up_towards_the_camera():
+    normals = estimate_normals(_plane(), 0.03, 0, HEAD_CAMERA_XYZ)
     assert normals.dtype == np.float32 and normals.shape == (900, 3)
     np.testing.assert_allclose(normals, np.tile([0, 0, 1], (900, 1)), atol=1e-5)
-    below = backend.estimate_normals(_plane(), 0.03, 0, (0.6, 0.0, 0.0))  # a viewpoint under the table
+    below = estimate_normals(_plane(), 0.03, 0, (0.6, 0.0, 0.0))  # a viewpoint under the table
     np.testing.assert_allclose(below, np.tile([0, 0, -1], (900, 1)), atol=1e-5)
 
 
-def test_sphere_normals_point_outwards_on_the_camera_side(backend):
+def test_sphere_normals_point_outwards_on_the_camera_side():
     pts, outward = _sphere()
-    normals = backend.estimate_normals(pts, 0.03, 0, HEAD_CAMERA_XYZ).astype(np.float64)
+    normals = estimate_normals(pts, 0.03, 0, HEAD_CAMERA_XYZ).astype(np.float64)
     np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1, atol=1e-5)
     to_camera = VIEWPOINT - pts
     assert (np.einsum("ij,ij->i", normals, to_camera) >= 0).all()
@@ -162,38 +164,86 @@ def test_sphere_normals_point_outwards_on_the_camera_side(backend):
     assert cos.min() > 0.995  # a 3 cm neighbourhood of a 10 cm sphere: within ~5 degrees of the true normal
 
 
-def test_few_neighbours_give_nan_and_knn_mode(backend):
+def test_few_neighbours_give_nan_and_knn_mode():
     pts = np.vstack([_plane(), [[3, 3, 3], [3.001, 3, 3], [5, 5, 5]]]).astype(np.float32)
-    normals = backend.estimate_normals(pts, 0.03, 0, HEAD_CAMERA_XYZ)
+    normals = estimate_normals(pts, 0.03, 0, HEAD_CAMERA_XYZ)
     assert np.isnan(normals[-3:]).all() and np.isfinite(normals[:-3]).all()
-    knn = backend.estimate_normals(_plane(), 0, 20, HEAD_CAMERA_XYZ)
+    knn = estimate_normals(_plane(), 0, 20, HEAD_CAMERA_XYZ)
     np.testing.assert_allclose(knn, np.tile([0, 0, 1], (900, 1)), atol=1e-5)
-    assert backend.estimate_normals(np.empty((0, 4), np.float32), 0.03, 0, HEAD_CAMERA_XYZ).shape == (0, 3)
+    assert estimate_normals(np.empty((0, 4), np.float32), 0.03, 0, HEAD_CAMERA_XYZ).shape == (0, 3)
     for radius, k in ((0.03, 20), (0, 0), (None, None)):
         with pytest.raises(ValueError, match="exactly one"):
-            backend.estimate_normals(_plane(), radius, k, HEAD_CAMERA_XYZ)
+            estimate_normals(_plane(), radius, k, HEAD_CAMERA_XYZ)
 
 
-def test_get_normals_uses_the_named_backend(backend):
+def test_degenerate_neighbourhoods_still_give_unit_normals():
+    """Collinear neighbours (the two smallest eigenvalues equal: the closed form has no direction to give) and
+    exact grid points (integer moments) get a unit normal perpendicular to what the points span."""
+    line = np.column_stack([0.6 + 0.005 * np.arange(10), np.zeros(10), np.full(10, 0.7)])
+    normals = estimate_normals(line, 0.03, 0, HEAD_CAMERA_XYZ).astype(np.float64)
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1, atol=1e-6)
+    np.testing.assert_allclose(normals[:, 0], 0, atol=1e-6)          # perpendicular to the line (x)
+    grid = np.stack(np.meshgrid(np.arange(10) * 0.01, np.arange(10) * 0.01, [0.0], indexing="ij"), -1).reshape(-1, 3)
+    np.testing.assert_allclose(estimate_normals(grid + [0.5, 0, 0.7], 0.025, 0, HEAD_CAMERA_XYZ),
+                               np.tile([0, 0, 1], (100, 1)), atol=1e-6)
+
+
+def test_groups_keep_neighbourhoods_apart_and_given_pairs_change_nothing():
+    pts, _ = _sphere(800)
+    plane = _plane(400)
+    plane[:, 2] = pts[:, 2].min() - 0.01        # the plane touches the sphere's bottom: 1 cm, inside the radius
+    both = np.vstack([pts, plane])
+    groups = np.repeat([0, 1], [len(pts), len(plane)])
+    apart = estimate_normals(both, 0.03, 0, HEAD_CAMERA_XYZ, groups)
+    np.testing.assert_allclose(apart[:len(pts)], estimate_normals(pts, 0.03, 0, HEAD_CAMERA_XYZ), atol=1e-6)
+    np.testing.assert_allclose(apart[len(pts):], estimate_normals(plane, 0.03, 0, HEAD_CAMERA_XYZ), atol=1e-6)
+    mixed = estimate_normals(both, 0.03, 0, HEAD_CAMERA_XYZ)
+    assert np.nanmax(np.abs(mixed - apart)) > 0.1   # without groups the sphere's bottom leans on the plane
+    pairs = cKDTree(both.astype(np.float64)).query_pairs(0.03, output_type="ndarray")
+    pairs = pairs[groups[pairs[:, 0]] == groups[pairs[:, 1]]]       # the caller's pairs: within a group
+    np.testing.assert_allclose(estimate_normals(both, 0.03, 0, HEAD_CAMERA_XYZ, groups, pairs), apart, atol=1e-6)
+    knn = estimate_normals(both, 0, 15, HEAD_CAMERA_XYZ, groups)
+    np.testing.assert_allclose(knn[len(pts):], estimate_normals(plane, 0, 15, HEAD_CAMERA_XYZ), atol=1e-6)
+
+
+def test_get_normals_is_estimate_normals():
     pts, _ = _sphere(500)
-    np.testing.assert_array_equal(get_normals(pts, backend=backend.name),
-                                  backend.estimate_normals(pts, 0.03, 0, HEAD_CAMERA_XYZ))
+    np.testing.assert_array_equal(get_normals(pts, "open3d", 0.03), estimate_normals(pts, 0.03, 0, HEAD_CAMERA_XYZ))
 
 
-def test_backends_agree(load_backend, big_cluster):
-    pcl_backend, o3d_backend = load_backend("pcl"), load_backend("open3d")
+def _pcl_normals(pcl, cloud, radius, k):
+    estimation = pcl.PointCloud(np.ascontiguousarray(cloud[:, :3], dtype=np.float32)).make_NormalEstimation()
+    estimation.set_RadiusSearch(radius) if radius else estimation.set_KSearch(k)
+    return estimation.compute().to_array()[:, :3]
+
+
+def _open3d_normals(o3d, cloud, radius, k):
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(cloud[:, :3], dtype=np.float64)))
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamRadius(radius) if radius
+                         else o3d.geometry.KDTreeSearchParamKNN(k))
+    return np.asarray(pcd.normals)
+
+
+@pytest.mark.parametrize("library", ["pcl", "open3d"])
+def test_same_normals_as_the_libraries(library, big_cluster, pipeline_clusters):
+    """PCL's NormalEstimation (and Open3D's estimate_normals) on the same clouds: the same normals up to sign, to
+    float32 noise, and NaN exactly where PCL gives NaN (Open3D gives those points an arbitrary normal instead).
+    The trained models' features were computed with python-pcl's normals: this is what keeps them valid."""
+    lib = pytest.importorskip(library, reason=f"{library} is not installed here")
     clouds = {"sphere": _sphere()[0], "plane": _plane(), "box cluster": big_cluster}
+    clouds.update({f"scene cluster {k}": c for k, c in enumerate(pipeline_clusters)})
     for name, cloud in clouds.items():
         for radius, k in ((0.03, 0), (0, 30)):
-            a = pcl_backend.estimate_normals(cloud, radius, k, HEAD_CAMERA_XYZ)
-            b = o3d_backend.estimate_normals(cloud, radius, k, HEAD_CAMERA_XYZ)
-            np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
-            assert np.nanmax(np.abs(a - b)) < 1e-5, f"{name} radius {radius} k {k}"
-    config = FeatureConfig(include_shape=True)
-    fa = extract_features(big_cluster, config, pcl_backend)
-    fb = extract_features(big_cluster, config, o3d_backend)
-    # at most a couple of normal components within float noise of a bin edge may fall either side
-    assert np.abs(fa - fb).sum() <= 4 / (3 * len(big_cluster)) + 1e-12
+            ours = estimate_normals(cloud, radius, k, HEAD_CAMERA_XYZ).astype(np.float64)
+            theirs = (_pcl_normals if library == "pcl" else _open3d_normals)(lib, cloud, radius, k)
+            if library == "pcl":
+                np.testing.assert_array_equal(np.isnan(ours), np.isnan(theirs), err_msg=name)
+            valid = ~np.isnan(ours).any(axis=1)
+            off = 1 - np.abs(np.einsum("ij,ij->i", ours[valid], theirs[valid]))
+            if radius:
+                assert off.max() < 1e-6, f"{name} radius {radius}: {off.max()}"
+            else:   # a k-th and a (k+1)-th neighbour almost equally far swap places in float32 (PCL's distances)
+                assert np.quantile(off, 0.99) < 1e-6 and off.max() < 1e-3, f"{name} k {k}: {off.max()}"
 
 
 # --- shape ---
@@ -237,7 +287,7 @@ def test_extract_features_layout(backend, pipeline_clusters):
     features = extract_features(cluster, config, backend)
     assert features.dtype == np.float64 and features.shape == (config.n_features,) == (198,)
     np.testing.assert_array_equal(features[:96], compute_color_histograms(cluster))
-    normals = backend.estimate_normals(cluster, 0.03, 0, HEAD_CAMERA_XYZ)
+    normals = estimate_normals(cluster, 0.03, 0, HEAD_CAMERA_XYZ)
     np.testing.assert_array_equal(features[96:192], compute_normal_histograms(normals))
     np.testing.assert_array_equal(features[192:], compute_shape_features(cluster))
     np.testing.assert_allclose([features[:96].sum(), features[96:192].sum()], [1, 1])
@@ -274,6 +324,15 @@ def test_features_of_many_clusters_are_each_ones_features(backend, pipeline_clus
     assert extract_features_of_clusters([], config, backend).shape == (0, 198)
 
 
+def test_features_from_the_pipelines_pairs_are_those_of_its_own_search(default_frame, default_config, backend):
+    config = FeatureConfig(include_shape=True)
+    result = PerceptionPipeline(default_config, backend=backend).run(default_frame.points,
+                                                                     pairs_within_m=config.normal_radius_m)
+    given = extract_features_of_clusters(result.clusters, config, pairs=result.cluster_pairs)
+    own = extract_features_of_clusters(result.clusters, config)
+    np.testing.assert_allclose(given, own, rtol=0, atol=1e-12)
+
+
 def test_features_do_not_depend_on_point_order(backend, pipeline_clusters):
     config = FeatureConfig(include_shape=True)
     rng = np.random.default_rng(5)
@@ -286,9 +345,9 @@ def test_features_do_not_depend_on_point_order(backend, pipeline_clusters):
         moved = np.abs(b[96:192] - a[96:192]).sum() * 3 * len(cluster) / 2   # points that changed bin
         assert moved <= 3 + 1e-9, moved
         np.testing.assert_allclose(b[192:], a[192:], rtol=0, atol=1e-9)      # shape
-        na = backend.estimate_normals(cluster, 0.03, 0, HEAD_CAMERA_XYZ)
+        na = estimate_normals(cluster, 0.03, 0, HEAD_CAMERA_XYZ)
         order = rng.permutation(len(cluster))
-        nb = backend.estimate_normals(cluster[order], 0.03, 0, HEAD_CAMERA_XYZ)
+        nb = estimate_normals(cluster[order], 0.03, 0, HEAD_CAMERA_XYZ)
         np.testing.assert_allclose(nb, na[order], atol=1e-5)
 
 

@@ -262,6 +262,24 @@ def test_run_is_deterministic(default_frame, default_config, backend):
     np.testing.assert_array_equal(a.plane, b.plane)
 
 
+@pytest.mark.parametrize("radius", [0.03, 0.015])
+def test_cluster_pairs_are_each_clusters_close_pairs(default_frame, default_config, backend, radius):
+    """run(pairs_within_m=r) hands the features exactly the pairs a search of each cluster alone would find (above
+    and below the clustering's tolerance), and the same clusters as a run without them."""
+    pipeline = PerceptionPipeline(default_config, backend=backend)
+    plain, result = pipeline.run(default_frame.points), pipeline.run(default_frame.points, pairs_within_m=radius)
+    assert plain.cluster_pairs is None and len(result.clusters) == len(plain.clusters) >= 3
+    for a, b in zip(result.cluster_sources, plain.cluster_sources):
+        np.testing.assert_array_equal(a, b)
+    stacked = np.concatenate(result.clusters)[:, :3].astype(np.float64)
+    cluster = np.repeat(np.arange(len(result.clusters)), [len(c) for c in result.clusters])
+    gaps = np.linalg.norm(stacked[:, None] - stacked[None], axis=2)
+    close = (gaps <= radius) & (cluster[:, None] == cluster[None])
+    expected = {(i, j) for i, j in zip(*np.nonzero(np.triu(close, 1)))}
+    got = {tuple(pair) for pair in result.cluster_pairs.tolist()}
+    assert got == expected and len(got) == len(result.cluster_pairs) and len(got) > 1000
+
+
 @pytest.mark.parametrize("first", [True, False], ids=["crop-first", "crop-later"])
 def test_passthrough_limits_are_inclusive_and_drop_nan(first):
     """The crop keeps min <= v <= max on each limit's axis (float32 edges exactly), drops non-finite points, and

@@ -45,8 +45,8 @@ def build_parser():
     parser.add_argument("--folds", type=int, default=5, help="cross-validation folds (default %(default)s)")
     parser.add_argument("--cv-seed", type=int, default=0, help="fold shuffling seed (default %(default)s)")
     parser.add_argument("--no-plots", action="store_true", help="do not write the confusion-matrix PNGs")
-    parser.add_argument("--backend", default=None, help="backend to recompute features with (default: the one "
-                        "the training set was captured with)")
+    parser.add_argument("--backend", default=None, help="ignored: features are the same numpy code for every backend "
+                        "(kept so older command lines still run)")
     add_feature_options(parser, "the training set's own; other values recompute features from its clusters")
     group = parser.add_argument_group("search (--search)")
     group.add_argument("--search", action="store_true", help="grid-search features and SVM, then train the best")
@@ -69,14 +69,13 @@ def main(argv: Optional[Sequence[str]] = None):
 def _train(args):
     started = time.perf_counter()
     training_set = TrainingSet.load(args.training_set)
-    backend = args.backend or training_set.settings.get("backend") or "auto"
     config = feature_config_from_args(args, training_set.feature_config)
     kernel, C, gamma = args.kernel, args.C, parse_gamma(args.gamma)
     if args.search:
         print(f"search: {args.folds}-fold CV over features and SVM settings")
         grid = SearchGrid.from_strings(**{name: getattr(args, f"search_{name}") for name in SEARCH_DEFAULTS})
         ranked = search(training_set, config, grid, (args.kernel, args.C, parse_gamma(args.gamma)), args.folds,
-                        args.cv_seed, backend)
+                        args.cv_seed)
         print(f"\n{'rank':>4}  {'accuracy':>15}  {'kernel':<8}{'C':>7}  {'gamma':<7}{'colour':>7}{'normal':>7}"
               f"{'shape':>6}")
         for rank, c in enumerate(ranked[:10], 1):
@@ -87,7 +86,7 @@ def _train(args):
         config, kernel, C, gamma = best.feature_config, best.kernel, best.C, best.gamma
         print(f"best: kernel {kernel}, C {C:g}, gamma {gamma}, colour bins {config.color_bins}, normal bins "
               f"{config.normal_bins}, shape {'on' if config.include_shape else 'off'}\n")
-    training_set = training_set.with_feature_config(config, backend)
+    training_set = training_set.with_feature_config(config)
     keep = valid_rows(training_set)
     X, y = training_set.features[keep], training_set.labels[keep]
     try:

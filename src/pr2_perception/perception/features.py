@@ -20,9 +20,9 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from ..head_camera import HEAD_CAMERA_XYZ
 from ..validation import Checked, require, spec
 from ..yaml_file import read_yaml
-from .backends import get_backend
 from .cloud import make_points, rgb_to_hsv, unpack_rgb
 from .config import ConfigError
+from .normals import estimate_normals
 
 COLOR_RANGE = (0.0, 256.0)
 NORMAL_RANGE = (-1.0, 1.0)
@@ -119,11 +119,12 @@ def compute_normal_histograms(normals, bins=32):
     return _normalised_histograms(normals[~np.isnan(normals).any(axis=1)], bins, NORMAL_RANGE)[0]
 
 
-def get_normals(points, backend="auto", radius_m=0.03, max_nn=0, viewpoint=HEAD_CAMERA_XYZ):
-    """(N,3) float32 surface normals of (N,3|4) points with the backend (python-pcl NormalEstimation or Open3D
-    estimate_normals), facing `viewpoint`; NaN for a point with fewer than 3 neighbours. See FeatureConfig for
-    radius_m / max_nn."""
-    return get_backend(backend).estimate_normals(points, radius_m, max_nn, viewpoint)
+def get_normals(points, backend=None, radius_m=0.03, max_nn=0, viewpoint=HEAD_CAMERA_XYZ):
+    """(N,3) float32 surface normals of (N,3|4) points, facing `viewpoint`; NaN for a point with fewer than 3
+    neighbours (normals.estimate_normals: PCL's NormalEstimation in numpy). See FeatureConfig for radius_m /
+    max_nn. `backend` is ignored: normals are the same numpy code for every backend (it stays so callers written
+    for the backends' own normals keep working)."""
+    return estimate_normals(points, radius_m, max_nn, viewpoint)
 
 
 def compute_shape_features(points):
@@ -159,30 +160,35 @@ def _shape_features_of_clusters(clouds):
     return out
 
 
-def extract_features(points, config=None, backend="auto"):
+def extract_features(points, config=None, backend=None):
     """(F,) float64 features of ONE cluster, (M,4) [x, y, z, rgb]: colour histograms, normal histograms and, when
-    config.include_shape, compute_shape_features. Rows with a non-finite x, y or z are dropped first."""
-    return extract_features_of_clusters([points], config, backend)[0]
+    config.include_shape, compute_shape_features. Rows with a non-finite x, y or z are dropped first. `backend`
+    is ignored (see get_normals)."""
+    return extract_features_of_clusters([points], config)[0]
 
 
-def extract_features_of_clusters(clusters, config=None, backend="auto"):
-    """(K,F) float64: extract_features of each of K clusters, the histograms and shapes of all of them in one pass
-    (scene 3's eight clusters: about 1 ms less than one at a time, measured with bench/callback_bench.py). Normals
-    are estimated per cluster, so no neighbourhood reaches into another cluster."""
+def extract_features_of_clusters(clusters, config=None, backend=None, pairs=None):
+    """(K,F) float64: extract_features of each of K clusters, everything in one pass over all of them (one
+    neighbour search, one bincount per histogram kind; scene 3's eight clusters: measured with
+    bench/callback_bench.py). No normal neighbourhood reaches into another cluster. pairs: the (P,2) index pairs,
+    each once, of the points closer than config.normal_radius_m in the clusters concatenated (a pipeline result's
+    cluster_pairs), to skip the search; ignored when a cluster has non-finite rows to drop. `backend` is ignored
+    (see get_normals)."""
     config = config or FeatureConfig()
-    backend = get_backend(backend)
     clouds = [_checked_cluster(points) for points in clusters]
     if not clouds:
         return np.empty((0, config.n_features))
-    owner = np.repeat(np.arange(len(clouds)), [len(c) for c in clouds])
+    sizes = [len(c) for c in clouds]
+    if pairs is not None and (config.normal_radius_m <= 0 or sizes != [len(c) for c in clusters]):
+        pairs = None
+    owner = np.repeat(np.arange(len(clouds)), sizes)
     stacked = np.concatenate(clouds)
     packed = stacked[:, 3]
     coloured = ~np.isnan(packed)
     parts = [_normalised_histograms(_colour_values(packed[coloured], config.using_hsv), config.color_bins,
                                     COLOR_RANGE, owner[coloured], len(clouds))]
-    normals = np.concatenate([backend.estimate_normals(c, config.normal_radius_m, config.normal_max_nn,
-                                                       config.viewpoint) if len(c) else np.empty((0, 3), np.float32)
-                              for c in clouds]).astype(np.float64)
+    normals = estimate_normals(stacked, config.normal_radius_m, config.normal_max_nn, config.viewpoint, owner,
+                               pairs).astype(np.float64)
     valid = ~np.isnan(normals).any(axis=1)
     parts.append(_normalised_histograms(normals[valid], config.normal_bins, NORMAL_RANGE, owner[valid], len(clouds)))
     if config.include_shape:
@@ -211,7 +217,7 @@ def feature_names(config):
 class FeatureExtractor(TransformerMixin, BaseEstimator):
     """scikit-learn transformer: a sequence of clusters ((M_i,4) arrays) -> (n_samples, F) float64 features.
 
-    Parameters are the FeatureConfig fields plus the backend (name or Backend instance). It learns nothing, so
+    Parameters are the FeatureConfig fields plus `backend`, ignored (see get_normals). It learns nothing, so
     fit() only validates the parameters; transform() works unfitted too (sklearn's "stateless" tag).
     X is a list of clouds, not a 2-D feature matrix, so there is no n_features_in_ and sklearn's generic
     check_estimator (which feeds 2-D numeric arrays) does not apply; the tests run the contract checks that do
@@ -240,15 +246,13 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
 
     def fit(self, X, y=None):
         self.config_ = self.config
-        self.backend_ = get_backend(self.backend)
         self.n_features_out_ = self.config_.n_features
         return self
 
     def transform(self, X):
         if isinstance(X, np.ndarray) and X.ndim == 2:
             raise ValueError("X is a single 2-D array: pass a sequence of clusters, e.g. [cloud] for one cluster")
-        config, backend = self.config, get_backend(self.backend)  # cheap; keeps transform() valid unfitted
-        return extract_features_of_clusters(list(X), config, backend)
+        return extract_features_of_clusters(list(X), self.config)  # self.config: transform() works unfitted
 
     def get_feature_names_out(self, input_features=None):
         return np.asarray(feature_names(self.config), dtype=object)

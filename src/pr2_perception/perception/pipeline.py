@@ -16,7 +16,7 @@ import numpy as np
 
 from .backends import get_backend
 from .cloud import PointColumns
-from .clustering import euclidean_clusters
+from .clustering import euclidean_clusters, neighbour_pairs, pairs_within
 from .config import PipelineConfig
 from .voxels import downsample
 
@@ -42,6 +42,9 @@ class PipelineResult:
     timings: Dict[str, float] = field(default_factory=dict)
     reason: Optional[str] = None                                     # why the result is empty or partial
     dropped: List[tuple] = field(default_factory=list)               # (why, size) of clusters that are no objects
+    # with run(pairs_within_m=r): (P,2) pairs of points of one cluster at most r apart, each once, indexing the
+    # clusters concatenated (extract_features_of_clusters' `pairs`: the normals need no search of their own)
+    cluster_pairs: Optional[np.ndarray] = None
 
     @property
     def ok(self):
@@ -81,8 +84,10 @@ class PerceptionPipeline:
         self.backend = get_backend(backend or self.config.backend)
         self.log = logger or logging.getLogger(__name__)
 
-    def run(self, points) -> PipelineResult:
-        """points: (N,4) [x, y, z, rgb] or (N,3) array, or PointColumns (views of a message: see cloud.py)."""
+    def run(self, points, pairs_within_m=0.0) -> PipelineResult:
+        """points: (N,4) [x, y, z, rgb] or (N,3) array, or PointColumns (views of a message: see cloud.py).
+        pairs_within_m > 0: also result.cluster_pairs at that radius (the features' normal radius), from the
+        clustering's own neighbour search."""
         result = PipelineResult()
         started = time.perf_counter()
         stage = "input"
@@ -107,7 +112,7 @@ class PerceptionPipeline:
                     owner = _follow(owner, new_of_current)
                 self._record(result, stage, cloud, source, tick)
             stage = "plane"
-            self._segment(cloud, source, (owner, full, full_source), result)
+            self._segment(cloud, source, (owner, full, full_source), result, float(pairs_within_m or 0))
         except _Stop as stop:
             result.reason = str(stop)
         except Exception as exc:  # a backend failure must not take the caller (a ROS node) down
@@ -191,7 +196,7 @@ class PerceptionPipeline:
         keep = self.backend.statistical_outlier_mask(cloud, cfg.mean_k, cfg.std_dev_mul_thresh)
         return cloud[keep], source[keep], _renumber(keep)
 
-    def _segment(self, cloud, source, trace, result):
+    def _segment(self, cloud, source, trace, result, pairs_within_m):
         owner, full, full_source = trace
         if owner is None:
             owner = np.arange(len(full), dtype=np.int64)
@@ -215,13 +220,20 @@ class PerceptionPipeline:
 
         tick = time.perf_counter()
         cfg = self.config.clustering
+        xyz = result.objects[:, :3].astype(np.float64)
+        pairs = neighbour_pairs(xyz, max(cfg.cluster_tolerance_m, pairs_within_m))
+        close = pairs if pairs_within_m <= cfg.cluster_tolerance_m else pairs_within(xyz, pairs,
+                                                                                      cfg.cluster_tolerance_m)
         clusters = euclidean_clusters(
-            result.objects, cfg.cluster_tolerance_m, cfg.min_cluster_size, cfg.max_cluster_size)
+            result.objects, cfg.cluster_tolerance_m, cfg.min_cluster_size, cfg.max_cluster_size, close)
         supports = [self._support(result.objects[idx], result.planes) for idx in clusters]
         clusters, supports, result.dropped = self._objects_only(result.objects, clusters, supports)
         result.cluster_planes = supports
         result.clusters = [result.objects[idx] for idx in clusters]
         result.cluster_sources = [objects_source[idx] for idx in clusters]
+        if pairs_within_m > 0:
+            near = pairs if pairs_within_m >= cfg.cluster_tolerance_m else pairs_within(xyz, pairs, pairs_within_m)
+            result.cluster_pairs = _pairs_of_clusters(near, clusters, len(xyz))
         result.stages["cluster"] = np.vstack(result.clusters) if clusters else _EMPTY
         result.stage_sources["cluster"] = (np.concatenate(result.cluster_sources) if clusters
                                            else np.empty(0, dtype=np.int64))
@@ -316,6 +328,21 @@ def _thickness(xyz):
     centred = xyz - xyz.mean(axis=0)
     eigenvalues = np.linalg.eigvalsh(centred.T @ centred / len(xyz))   # ascending
     return float(np.sqrt(max(eigenvalues[1], 0.0)))
+
+
+def _pairs_of_clusters(pairs, clusters, n_objects):
+    """Pairs of objects-cloud points -> those of two points of one cluster, renumbered to index the clusters
+    concatenated in order."""
+    position = np.full(n_objects, -1, dtype=np.int64)
+    cluster_of = np.full(n_objects, -1, dtype=np.int64)
+    start = 0
+    for k, idx in enumerate(clusters):
+        position[idx] = np.arange(start, start + len(idx))
+        cluster_of[idx] = k
+        start += len(idx)
+    a, b = np.take(position, pairs[:, 0]), np.take(position, pairs[:, 1])
+    same = (a >= 0) & (np.take(cluster_of, pairs[:, 0]) == np.take(cluster_of, pairs[:, 1]))
+    return np.column_stack([a[same], b[same]])
 
 
 def _expand_clusters(clusters, object_rows, n_current, owner):

@@ -60,13 +60,14 @@ class ObjectRecognizer:
     def recognize(self, points) -> Recognition:
         started = time.perf_counter()
         pipeline = self.pipeline      # one read: a live reconfiguration swaps it between clouds, never within one
-        result = pipeline.run(points)
+        features_config = self.classifier.features_
+        result = pipeline.run(points, pairs_within_m=features_config.normal_radius_m)
         recognition = Recognition(pipeline=result, timings=dict(result.timings))
         if not result.clusters:
             recognition.timings["total"] = time.perf_counter() - started
             return recognition
         tick = time.perf_counter()
-        features = extract_features_of_clusters(result.clusters, self.classifier.features_, pipeline.backend)
+        features = extract_features_of_clusters(result.clusters, features_config, pairs=result.cluster_pairs)
         recognition.timings["features"] = time.perf_counter() - tick
         tick = time.perf_counter()
         labels, confidence, proba = self.classifier.predict_with_confidence(features, self.min_confidence,

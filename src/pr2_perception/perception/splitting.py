@@ -40,7 +40,8 @@ from scipy.spatial import cKDTree
 from ..labels import UNKNOWN_LABEL
 from .cloud import rgb_to_hsv, unpack_rgb
 from .clustering import euclidean_clusters
-from .features import extract_features_of_clusters, get_normals
+from .features import extract_features_of_clusters
+from .normals import estimate_normals
 from .voxels import downsample
 
 
@@ -186,8 +187,8 @@ class ClusterSplitter:
         """Components of the fine voxels' neighbour graph once the voxels on concave creases are taken out (module
         docstring, 2.); the crease voxels then join the nearest patch."""
         xyz = fine[:, :3].astype(np.float64)
-        normals = get_normals(fine, self.pipeline.backend, cfg.patch_normal_radius_m,
-                              viewpoint=self.classifier.features_.viewpoint).astype(np.float64)
+        normals = estimate_normals(fine, cfg.patch_normal_radius_m,
+                                   viewpoint=self.classifier.features_.viewpoint).astype(np.float64)
         crease = concavity(xyz, normals, cfg.patch_radius_m) >= cfg.crease_threshold
         pairs = cKDTree(xyz).query_pairs(2 * cfg.patch_leaf_m, output_type="ndarray")
         keep = ~crease[pairs[:, 0]] & ~crease[pairs[:, 1]]
@@ -209,8 +210,7 @@ class ClusterSplitter:
                 kept.append((cloud, np.sort(part_rows)))
         if not kept:
             return []
-        features = extract_features_of_clusters([c for c, _ in kept], self.classifier.features_,
-                                                self.pipeline.backend)
+        features = extract_features_of_clusters([c for c, _ in kept], self.classifier.features_)
         labels, confidence = self.classifier.predict_with_confidence(features, self.min_confidence, reject_novel=True)
         larger = self.classifier.larger_than_trained(features, labels, self.config.splitting.larger_margin_m)
         return [Part(str(label), float(conf), cloud, part_rows, bool(big))

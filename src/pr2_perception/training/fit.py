@@ -97,7 +97,7 @@ class SearchGrid:
 
 
 def search(training_set, base_config, grid: SearchGrid, current=("linear", 1.0, "scale"), folds=5, seed=0,
-           backend="auto", log=print):
+           log=print):
     """Every grid point scored by k-fold CV; Candidates best first (by mean, then the smaller spread; ties keep grid
     order, which starts at the current features and `current` (kernel, C, gamma)). Scores come from a plain scaler
     + SVC (no probability calibration: same predictions, 5x faster)."""
@@ -120,7 +120,7 @@ def search(training_set, base_config, grid: SearchGrid, current=("linear", 1.0, 
     candidates = []
     for cb, nb, sh in itertools.product(color, normal, shape):
         config = dataclasses.replace(base_config, color_bins=cb, normal_bins=nb, include_shape=sh)
-        variant = training_set.with_feature_config(config, backend)
+        variant = training_set.with_feature_config(config)
         keep = valid_rows(variant)
         X, y = variant.features[keep], variant.labels[keep]
         for kernel, C, gamma in svms:

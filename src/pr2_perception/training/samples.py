@@ -61,7 +61,7 @@ class SampleExtractor:
         return result.clusters[0], None
 
     def features(self, cluster):
-        return extract_features(cluster, self.feature_config, self.pipeline.backend)
+        return extract_features(cluster, self.feature_config)
 
 
 __all__ = ["SampleExtractor", "training_pipeline_config", "TRAINING_REGION_HALF_M"]

@@ -67,13 +67,13 @@ class TrainingSet:
         return list(zip(self.models, self.model_counts.tolist(), self.invalid_counts.tolist(),
                         self.failed_captures.tolist()))
 
-    def with_feature_config(self, config: FeatureConfig, backend="auto") -> "TrainingSet":
+    def with_feature_config(self, config: FeatureConfig) -> "TrainingSet":
         """The same samples with features recomputed from the stored clusters."""
         if config == self.feature_config:
             return self
         if self.clusters is None:
             raise TrainingSetError("this training set stores no clusters: capture again to use other features")
-        features = np.array([extract_features(c, config, backend) for c in self.clusters]).reshape(
+        features = np.array([extract_features(c, config) for c in self.clusters]).reshape(
             -1, config.n_features)
         return dataclasses.replace(self, features=features, feature_config=config)
 

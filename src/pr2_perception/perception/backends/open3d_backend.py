@@ -6,7 +6,7 @@ tolerance graph, exactly PCL's EuclideanClusterExtraction.
 """
 import numpy as np
 
-from .base import Backend, normal_neighbourhood, xyz_of
+from .base import Backend, xyz_of
 
 import open3d as o3d  # noqa: E402
 
@@ -52,23 +52,3 @@ class Open3dBackend(Backend):
         # inliers with the returned plane so plane and inliers agree (PCL does the same with its refined model)
         distance = np.abs(xyz.astype(np.float64) @ plane[:3] + plane[3])
         return plane, np.flatnonzero(distance < distance_threshold_m).astype(np.int64)
-
-    def estimate_normals(self, points, radius_m, max_nn, viewpoint):
-        xyz = xyz_of(points)
-        radius_m, max_nn = normal_neighbourhood(radius_m, max_nn)
-        if len(xyz) == 0:
-            return np.empty((0, 3), dtype=np.float32)
-        search = (o3d.geometry.KDTreeSearchParamRadius(radius_m) if radius_m > 0
-                  else o3d.geometry.KDTreeSearchParamKNN(max_nn))
-        pcd = _cloud(xyz)
-        # Open3D gives a point with < 3 neighbours the identity covariance and then an arbitrary normal, where PCL
-        # gives NaN; estimating the covariances first shows which points those are, and estimate_normals reuses
-        # them (it skips its own search when the cloud has covariances), so this costs no second search
-        pcd.estimate_covariances(search)
-        covariances = np.asarray(pcd.covariances)
-        pcd.estimate_normals(search)
-        normals = np.asarray(pcd.normals, dtype=np.float64)
-        normals[(covariances == np.eye(3)).all(axis=(1, 2))] = np.nan
-        towards = np.asarray(viewpoint, dtype=np.float64)[None, :] - xyz
-        normals[np.einsum("ij,ij->i", normals, towards) < 0] *= -1
-        return normals.astype(np.float32)

@@ -7,7 +7,7 @@ and return indices natively.
 """
 import numpy as np
 
-from .base import Backend, normal_neighbourhood, xyz_of
+from .base import Backend, xyz_of
 
 import pcl  # noqa: E402  (ImportError here means "backend unavailable"; get_backend reports it)
 
@@ -59,22 +59,3 @@ class PclBackend(Backend):
         plane = np.asarray(coefficients, dtype=np.float64)
         plane /= np.linalg.norm(plane[:3])
         return plane, np.asarray(inliers, dtype=np.int64)
-
-    def estimate_normals(self, points, radius_m, max_nn, viewpoint):
-        xyz = xyz_of(points)
-        radius_m, max_nn = normal_neighbourhood(radius_m, max_nn)
-        if len(xyz) == 0:
-            return np.empty((0, 3), dtype=np.float32)
-        ne = pcl.PointCloud(xyz).make_NormalEstimation()
-        if radius_m > 0:
-            ne.set_RadiusSearch(radius_m)
-        else:
-            ne.set_KSearch(max_nn)
-        # columns normal_x, normal_y, normal_z, curvature; NaN where a point has fewer than 3 neighbours
-        normals = ne.compute().to_array()[:, :3]
-        if len(normals) != len(xyz):
-            raise RuntimeError(f"python-pcl NormalEstimation returned {len(normals)} normals for {len(xyz)} points")
-        # python-pcl exposes no setViewPoint (PCL flips towards the origin): flip towards `viewpoint` here
-        towards = np.asarray(viewpoint, dtype=np.float32)[None, :] - xyz
-        normals[np.einsum("ij,ij->i", normals, towards) < 0] *= -1
-        return normals
