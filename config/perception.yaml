@@ -18,6 +18,7 @@ outlier_removal:            # off by default, measured: the voxel minimum above 
 plane:
   distance_threshold_m: 0.01
   max_iterations: 100
+  max_ransac_points: 2000   # RANSAC on an even quarter of a 640x480 frame's voxels, then refitted to all of them
   min_inliers: 100
 clustering:
   cluster_tolerance_m: 0.02

@@ -3,6 +3,7 @@
 Frames (conftest.FRAME_SPECS): the default RoboND scene-2 layout with noise seeds 0, 1, 2, the same layout without
 noise, and a second layout of 3 boxes + 2 cylinders (seed 7). Each (config, backend, frame) runs once per session.
 """
+import dataclasses
 import math
 
 import numpy as np
@@ -260,6 +261,23 @@ def test_run_is_deterministic(default_frame, default_config, backend):
     for x, y in zip(a.cluster_sources, b.cluster_sources):
         np.testing.assert_array_equal(x, y)
     np.testing.assert_array_equal(a.plane, b.plane)
+
+
+def test_ransac_on_a_sample_then_refitted_finds_the_full_clouds_plane(default_frame, default_config, backend):
+    """plane.max_ransac_points: RANSAC on an even sample, the plane refitted to every point within the threshold
+    (PCL's own last step): the plane and inliers of RANSAC on every point, to within the sensor noise."""
+    full_config = dataclasses.replace(default_config, plane=dataclasses.replace(default_config.plane,
+                                                                                max_ransac_points=0))
+    sampled, full = (PerceptionPipeline(c, backend=backend).run(default_frame.points) for c in (default_config,
+                                                                                               full_config))
+    assert len(full.stages["downsampled"]) > 2 * default_config.plane.max_ransac_points   # really sampled
+    assert abs(sampled.plane[:3] @ full.plane[:3]) > 1 - 1e-6 and abs(sampled.plane[3] - full.plane[3]) < 2e-4
+    assert abs(len(sampled.table) - len(full.table)) <= 0.005 * len(full.table)
+    assert [len(c) for c in sampled.clusters] == [len(c) for c in full.clusters]
+    lone = PerceptionPipeline(full_config, backend=backend)._fit_plane(full.stages["downsampled"])
+    direct = backend.segment_plane(full.stages["downsampled"], default_config.plane.distance_threshold_m,
+                                   default_config.plane.max_iterations)
+    np.testing.assert_array_equal(lone[1], direct[1])      # 0: the backend's RANSAC as it is
 
 
 @pytest.mark.parametrize("radius", [0.03, 0.015])

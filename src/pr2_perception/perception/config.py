@@ -64,6 +64,8 @@ class PlaneConfig(_Config):
     course's objects, snacks' front, is about 370 points at the 1 cm leaf), so only tiers and their risers go."""
     distance_threshold_m: float = spec(0.01, gt=0, doc="RANSAC inlier distance to the table plane (m)")
     max_iterations: int = spec(100, ge=1, doc="RANSAC iterations")
+    max_ransac_points: int = spec(2000, ge=0, doc="RANSAC on at most this many points, evenly spaced, then the "
+                                  "plane refitted to all (0: on all points)")
     min_inliers: int = spec(100, ge=3, doc="fewer inliers: no table plane")
     max_planes: int = spec(1, ge=1, doc="planes removed in turn, biggest first (more than 1: tiers, shelves)")
     extra_min_inliers: int = spec(800, ge=3, doc="a plane after the first needs this many inliers")

@@ -202,7 +202,7 @@ class PerceptionPipeline:
             owner = np.arange(len(full), dtype=np.int64)
         tick = time.perf_counter()
         plane_cfg = self.config.plane
-        plane, inliers = self.backend.segment_plane(cloud, plane_cfg.distance_threshold_m, plane_cfg.max_iterations)
+        plane, inliers = self._fit_plane(cloud)
         is_table = np.zeros(len(cloud), dtype=bool)
         if plane is not None and len(inliers) >= plane_cfg.min_inliers:
             is_table[inliers] = True
@@ -244,6 +244,27 @@ class PerceptionPipeline:
         result.timings["clustering"] = time.perf_counter() - tick
 
 
+    def _fit_plane(self, cloud):
+        """(plane, inlier indices): the backend's RANSAC on at most plane.max_ransac_points of the cloud, evenly
+        spaced in it, then, as PCL finishes its own RANSAC (optimize_coefficients), the plane refitted by least
+        squares to every point within the threshold and the inliers selected again with it. The RANSAC's cost is
+        iterations x points (scene 3's 8k voxels: python-pcl 2.0 ms, Open3D 4.4; a quarter of them 0.5 and 1.2),
+        and the refit makes the plane the table's, whichever sample found it."""
+        cfg = self.config.plane
+        step = -(-len(cloud) // cfg.max_ransac_points) if cfg.max_ransac_points else 1
+        plane, inliers = self.backend.segment_plane(cloud[::step], cfg.distance_threshold_m, cfg.max_iterations)
+        if step == 1 or plane is None:
+            return plane, inliers
+        xyz = cloud[:, :3].astype(np.float64)
+        near = xyz[np.abs(xyz @ plane[:3] + plane[3]) < cfg.distance_threshold_m]
+        if len(near) < 3:
+            return None, np.empty(0, dtype=np.int64)
+        centre = near.mean(axis=0)
+        normal = np.linalg.eigh(np.cov((near - centre).T))[1][:, 0]
+        normal = normal if normal @ plane[:3] >= 0 else -normal
+        plane = np.append(normal, -normal @ centre)
+        return plane, np.flatnonzero(np.abs(xyz @ plane[:3] + plane[3]) < cfg.distance_threshold_m)
+
     def _more_planes(self, cloud, is_table, result):
         """Planes after the first (PlaneConfig.max_planes), each fitted on the points no plane has taken yet."""
         cfg = self.config.plane
@@ -251,7 +272,7 @@ class PerceptionPipeline:
             rest = np.flatnonzero(~is_table)
             if len(rest) < cfg.extra_min_inliers:
                 return
-            plane, inliers = self.backend.segment_plane(cloud[rest], cfg.distance_threshold_m, cfg.max_iterations)
+            plane, inliers = self._fit_plane(cloud[rest])
             if plane is None or len(inliers) < cfg.extra_min_inliers:
                 return
             is_table[rest[inliers]] = True
