@@ -32,6 +32,7 @@ from pr2_perception.perception.config import PipelineConfig  # noqa: E402
 from pr2_perception.perception.model_file import load_model  # noqa: E402
 from pr2_perception.perception.pipeline import PerceptionPipeline  # noqa: E402
 from pr2_perception.perception.recognition import ObjectRecognizer  # noqa: E402
+from pr2_perception.process_memory import keep_freed_memory  # noqa: E402
 from pr2_perception.resources import config_path, results_dir  # noqa: E402
 from pr2_perception.ros.perception_node import result_messages  # noqa: E402
 from pr2_perception.sim.camera_config import CameraConfig  # noqa: E402
@@ -81,6 +82,8 @@ def main(argv=None):
     parser.add_argument("--scene", type=int, default=3)
     parser.add_argument("--no-scaling", action="store_true")
     parser.add_argument("--no-seed", action="store_true", help="skip the seed-style comparison (~10 s a frame)")
+    parser.add_argument("--malloc-default", action="store_true", help="leave glibc's malloc thresholds as they are "
+                        "(perception_node sets them: pr2_perception.process_memory)")
     parser.add_argument("--record", metavar="DIR", help="write the 640x480 message (cloud_640x480.bin) for "
                         "bench/pclros_bench.py")
     args = parser.parse_args(argv)
@@ -89,6 +92,8 @@ def main(argv=None):
     classifier = load_model(args.model)
     config = PipelineConfig.from_yaml(args.config)
     limits = threadpool_limits(limits=1)  # noqa: F841  (one core: BLAS too, for the whole run)
+    if not args.malloc_default:
+        keep_freed_memory()   # as perception_node's process does (and so the seed-style run below, same process)
 
     messages = {res: scene_message(args.scene, *res) for res in set(RESOLUTIONS) | set(SCALING)}
     print(f"scene {args.scene}, OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']}, median of {args.repeats} "

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from pr2_perception.labels import UNKNOWN_LABEL
-from pr2_perception.perception.classifier import ClassifierError, ObjectClassifier, histogram_width, sqrt_histograms
+from pr2_perception.perception.classifier import (ClassifierError, ObjectClassifier, _kth_distance, histogram_width,
+                                                  sqrt_histograms)
 from pr2_perception.perception.config import ConfigError
 
 from conftest import SMALL_CONFIG, blobs
@@ -120,6 +121,17 @@ def test_novel_clusters_are_told_from_known_ones(trained, tabletop_set):
     assert (rejected == UNKNOWN_LABEL).mean() > 0.9 and (confidence[rejected == UNKNOWN_LABEL] == 0).all()
     off = ObjectClassifier(config, novelty_margin=0, size_ratio=0).fit(X, y)
     assert not off.novel(far, off.predict(far)).any()
+
+
+def test_kth_distance_is_the_kd_trees():
+    from scipy.spatial import cKDTree
+    rng = np.random.default_rng(8)
+    samples = rng.normal(size=(300, 96))
+    tree = cKDTree(samples)
+    for x in rng.normal(size=(20, 96)):
+        for k in (1, 2, 6):
+            assert _kth_distance(samples, x, k) == pytest.approx(tree.query(x, k=[k])[0][0], rel=1e-12)
+    assert _kth_distance(samples[:3], samples[0], 4) == np.inf
 
 
 def test_novelty_threshold_does_not_shrink_with_more_training_samples():

@@ -62,6 +62,13 @@ def rgb_to_hsv(rgb):
     return hsv
 
 
+def centroid_xyz(points):
+    """(3,) float64 mean x, y, z of (N,3|4) points (the pick position of a cluster). One BLAS product: a third of
+    the time of astype(float64).mean(axis=0), whose reduction over a 3-wide axis does not vectorise (measured)."""
+    xyz = np.asarray(points)[:, :3]
+    return np.ones(len(xyz)) @ xyz.astype(np.float64) / len(xyz)
+
+
 def make_points(xyz, rgb=None):
     """Stack (N,3) xyz and optional (N,3) uint8 colours into the (N,4) float32 layout the library uses."""
     xyz = np.asarray(xyz, dtype=np.float32).reshape(-1, 3)

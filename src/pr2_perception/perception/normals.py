@@ -73,7 +73,8 @@ def _point_moments(centred):
 
 def _moments_of_pairs(centred, pairs):
     """(N,10) sums of _point_moments over each point's neighbourhood: itself and both ends of its pairs. A COO
-    product with the pair list needs no sort (building CSR from 30k pairs costs 2 ms)."""
+    product with the pairs and one with its transpose need no sort (building CSR from 30k pairs: 2 ms; one COO
+    of the pairs both ways: 0.3 ms more than two, measured)."""
     n = len(centred)
     own = _point_moments(centred)
     if not len(pairs):

@@ -15,7 +15,7 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from .backends import get_backend
-from .cloud import PointColumns
+from .cloud import PointColumns, centroid_xyz
 from .clustering import euclidean_clusters, neighbour_pairs, pairs_within
 from .config import PipelineConfig
 from .voxels import downsample
@@ -52,7 +52,7 @@ class PipelineResult:
 
     def centroids(self):
         """(K,3) float64 centroid of each cluster over its full-resolution points (the pick position)."""
-        return np.array([c[:, :3].astype(np.float64).mean(axis=0) for c in self.full_clusters]).reshape(-1, 3)
+        return np.array([centroid_xyz(c) for c in self.full_clusters]).reshape(-1, 3)
 
 
 def _follow(owner, new_of_current):
@@ -146,14 +146,14 @@ class PerceptionPipeline:
     @staticmethod
     def _crop(columns, limits):
         """Indices of the finite points within every limit. Each limit is tested only on the points the previous
-        ones kept (a message's columns are strided views: a comparison over all of them costs 15x a contiguous
-        one, measured), and NaN fails every comparison, so finiteness is checked only on what is left, and only
+        ones kept, and NaN fails every comparison, so finiteness is checked only on what is left, and only
         on the axes no finite limit tested."""
         index = None
         for limit in limits:
             values = columns.axis(limit.axis)
-            if index is not None:
-                values = values[index]
+            # the first limit sees every point of a strided view: a contiguous copy and two comparisons on it
+            # take 0.3 ms at 320k points, the comparisons on the view 0.5 (measured); later limits see gathers
+            values = np.ascontiguousarray(values) if index is None else values[index]
             inside = (values >= limit.min_m) & (values <= limit.max_m)
             index = np.flatnonzero(inside) if index is None else index[inside]
         if index is None:
@@ -187,7 +187,7 @@ class PerceptionPipeline:
         surface = counts[counts >= 2]   # lone points are the noise: their count says nothing of the density
         if not cfg.density_adaptive or cfg.min_points_per_voxel <= 2 or not len(surface):
             return cfg.min_points_per_voxel
-        return min(cfg.min_points_per_voxel, max(2, int(np.median(surface)) // 2))
+        return min(cfg.min_points_per_voxel, max(2, int(percentile(surface, 50)) // 2))   # the median
 
     def _outlier_removal(self, cloud, source):
         cfg = self.config.outlier_removal
@@ -304,18 +304,19 @@ class PerceptionPipeline:
         sides = [limit for limit in self.config.passthrough if limit.axis != "z"]
         kept, kept_supports, dropped = [], [], []
         for idx, plane in zip(clusters, supports):
+            xyz = np.take(objects, idx, axis=0)[:, :3].astype(np.float64)   # gathered once for every test
             why = None
             if plane is not None:
                 up = plane if plane[2] >= 0 else -plane               # heights above the table, not below it
-                top = percentile(objects[idx, :3].astype(np.float64) @ up[:3] + up[3], 98)
+                top = percentile(xyz @ up[:3] + up[3], 98)
                 if top < cfg.min_height_m:
                     why = f"too flat: its top is {top * 1000:.0f} mm above the table plane"
             if why is None and cfg.min_thickness_m > 0:
-                thickness = _thickness(objects[idx, :3])
+                thickness = _thickness(xyz)
                 if thickness < cfg.min_thickness_m:
                     why = f"a line: {thickness * 1000:.1f} mm thick"
             for limit in sides:
-                values = objects[idx, AXES[limit.axis]]
+                values = xyz[:, AXES[limit.axis]]
                 if why is None and (values.min() <= limit.min_m + cfg.clip_margin_m
                                     or values.max() >= limit.max_m - cfg.clip_margin_m):
                     why = f"cut by the crop's {limit.axis} limits"
@@ -346,7 +347,7 @@ def _thickness(xyz):
     xyz = np.asarray(xyz, dtype=np.float64)
     if len(xyz) < 3:
         return 0.0
-    centred = xyz - xyz.mean(axis=0)
+    centred = xyz - centroid_xyz(xyz)
     eigenvalues = np.linalg.eigvalsh(centred.T @ centred / len(xyz))   # ascending
     return float(np.sqrt(max(eigenvalues[1], 0.0)))
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..labels import UNKNOWN_LABEL
 from .classifier import ObjectClassifier
+from .cloud import centroid_xyz
 from .config import PipelineConfig
 from .features import extract_features_of_clusters
 from .model_file import load_model
@@ -157,7 +158,7 @@ def _same_labels_joined(objects, splitter):
 
 
 def _recognized(label, confidence, cluster, full, members, split=False, probabilities=None):
-    centroid = tuple(float(v) for v in full[:, :3].astype(np.float64).mean(axis=0))
+    centroid = tuple(float(v) for v in centroid_xyz(full))
     return RecognizedObject(label, confidence, cluster, full, centroid, members, split, probabilities)
 
 

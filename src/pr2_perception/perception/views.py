@@ -8,6 +8,7 @@ from typing import List, Sequence, Tuple
 import numpy as np
 
 from ..transforms import quat_from_rpy, quat_matrix
+from .cloud import centroid_xyz
 
 
 def _yaw_matrix(yaw_rad):
@@ -44,7 +45,7 @@ def seen_in_world(recognition, yaw_rad) -> List[SeenObject]:
     seen = []
     for obj in recognition.objects:
         pts = to_world_frame(obj.full_cluster, yaw_rad)
-        centroid = tuple(float(v) for v in pts[:, :3].astype(np.float64).mean(axis=0))
+        centroid = tuple(float(v) for v in centroid_xyz(pts))
         seen.append(SeenObject(obj.label, float(obj.confidence), pts, centroid, float(yaw_rad)))
     return seen
 

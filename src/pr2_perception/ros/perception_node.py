@@ -26,6 +26,7 @@ from ..perception.config import ConfigError, PipelineConfig, flat_parameters, fr
 from ..perception.model_file import load_model
 from ..perception.pipeline import PerceptionPipeline
 from ..perception.recognition import ObjectRecognizer
+from ..process_memory import keep_freed_memory
 from ..validation import Checked, InputError, spec
 from .pr2_mover import Pr2Mover
 
@@ -282,6 +283,7 @@ def main(argv=None):
     # what start-up loaded (libraries, the model) lives as long as the node: out of the collector's scans, whose
     # pauses would otherwise land on some clouds' latency
     gc.freeze()
+    keep_freed_memory()   # each cloud's temporaries reuse the last one's memory instead of new pages
     node.start()
     rospy.spin()
     return 0
