@@ -103,10 +103,10 @@ def _smallest_eigenvectors(moments):
     eigenvalues equal: no direction is defined, any unit vector in their plane is as right as PCL's)."""
     count = moments[:, 0]
     valid = count >= 3
-    m = moments[valid] / count[valid, None]
-    mx, my, mz = m[:, 1], m[:, 2], m[:, 3]
-    c00, c01, c02 = m[:, 4] - mx * mx, m[:, 5] - mx * my, m[:, 6] - mx * mz
-    c11, c12, c22 = m[:, 7] - my * my, m[:, 8] - my * mz, m[:, 9] - mz * mz
+    m = np.ascontiguousarray(moments[valid].T) / count[valid]     # rows: contiguous columns below
+    mx, my, mz = m[1], m[2], m[3]
+    c00, c01, c02 = m[4] - mx * mx, m[5] - mx * my, m[6] - mx * mz
+    c11, c12, c22 = m[7] - my * my, m[8] - my * mz, m[9] - mz * mz
     q = (c00 + c11 + c22) / 3
     b00, b11, b22 = c00 - q, c11 - q, c22 - q
     p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2 * (c01 * c01 + c02 * c02 + c12 * c12)) / 6)
@@ -115,15 +115,17 @@ def _smallest_eigenvectors(moments):
         r = np.clip(det / (2 * p ** 3), -1.0, 1.0)
     smallest = q + 2 * p * np.cos(np.arccos(np.nan_to_num(r)) / 3 + 2 * np.pi / 3)
     a00, a11, a22 = c00 - smallest, c11 - smallest, c22 - smallest
-    # rows (a00, c01, c02), (c01, a11, c12), (c02, c12, a22): their three cross products
-    crosses = np.stack([
-        np.column_stack([c01 * c12 - c02 * a11, c02 * c01 - a00 * c12, a00 * a11 - c01 * c01]),
-        np.column_stack([c01 * a22 - c02 * c12, c02 * c02 - a00 * a22, a00 * c12 - c01 * c02]),
-        np.column_stack([a11 * a22 - c12 * c12, c12 * c02 - c01 * a22, c01 * c12 - a11 * c02])])
-    lengths = np.einsum("kni,kni->kn", crosses, crosses)
-    best = lengths.argmax(axis=0)
-    rows = np.arange(len(m))
-    vectors, longest = crosses[best, rows], lengths[best, rows]
+    # rows (a00, c01, c02), (c01, a11, c12), (c02, c12, a22): the longest of their three cross products, kept
+    # column by column (np.where) rather than stacked and indexed: a third of the time
+    vx, vy, vz = c01 * c12 - c02 * a11, c02 * c01 - a00 * c12, a00 * a11 - c01 * c01
+    longest = vx * vx + vy * vy + vz * vz
+    for cross in ((c01 * a22 - c02 * c12, c02 * c02 - a00 * a22, a00 * c12 - c01 * c02),
+                  (a11 * a22 - c12 * c12, c12 * c02 - c01 * a22, c01 * c12 - a11 * c02)):
+        length = cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2]
+        longer = length > longest
+        vx, vy, vz = (np.where(longer, new, old) for new, old in zip(cross, (vx, vy, vz)))
+        longest = np.where(longer, length, longest)
+    vectors = np.column_stack([vx, vy, vz])
     size = a00 * a00 + a11 * a11 + a22 * a22 + 2 * (c01 * c01 + c02 * c02 + c12 * c12)
     degenerate = ~(longest > 1e-12 * size * size)
     if degenerate.any():
