@@ -44,22 +44,17 @@ def unpack_rgb(packed):
 
 
 def rgb_to_hsv(rgb):
-    """(N,3) uint8 (or 0-255 float) RGB -> (N,3) float64 HSV, each channel in [0, 1] (colorsys's convention)."""
-    rgb = np.asarray(rgb, dtype=np.float64).reshape(-1, 3) / 255.0
-    maxc = rgb.max(axis=1)
-    minc = rgb.min(axis=1)
-    delta = maxc - minc
-    hsv = np.zeros_like(rgb)
-    hsv[:, 2] = maxc
-    nonzero = maxc > 0
-    hsv[nonzero, 1] = delta[nonzero] / maxc[nonzero]
+    """(N,3) uint8 (or 0-255 float) RGB -> (N,3) float64 HSV, each channel in [0, 1] (colorsys's convention).
+    Column by column: max/min over a 3-wide axis and masked row assignments cost 5x as much (measured)."""
+    r, g, b = np.ascontiguousarray(np.asarray(rgb, dtype=np.float64).reshape(-1, 3).T) / 255.0
+    maxc = np.maximum(np.maximum(r, g), b)
+    delta = maxc - np.minimum(np.minimum(r, g), b)
+    saturation = np.divide(delta, maxc, out=np.zeros_like(maxc), where=maxc > 0)
     chroma = delta > 0
     safe = np.where(chroma, delta, 1.0)
-    r, g, b = rgb.T
     rc, gc, bc = (maxc - r) / safe, (maxc - g) / safe, (maxc - b) / safe
     h = np.where(r == maxc, bc - gc, np.where(g == maxc, 2.0 + rc - bc, 4.0 + gc - rc))
-    hsv[:, 0] = np.where(chroma, (h / 6.0) % 1.0, 0.0)
-    return hsv
+    return np.column_stack([np.where(chroma, (h / 6.0) % 1.0, 0.0), saturation, maxc])
 
 
 def centroid_xyz(points):

@@ -243,7 +243,6 @@ class PerceptionPipeline:
         result.full_clusters = [np.take(full, m, axis=0) for m in members]   # 5x faster than full[m] (measured)
         result.timings["clustering"] = time.perf_counter() - tick
 
-
     def _fit_plane(self, cloud):
         """(plane, inlier indices): the backend's RANSAC on at most plane.max_ransac_points of the cloud, evenly
         spaced in it, then, as PCL finishes its own RANSAC (optimize_coefficients), the plane refitted by least
