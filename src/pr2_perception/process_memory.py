@@ -12,7 +12,7 @@ import ctypes.util
 
 _M_TRIM_THRESHOLD = -1   # glibc's malloc.h
 _M_MMAP_THRESHOLD = -3
-MMAP_THRESHOLD_BYTES = 32 << 20   # glibc's largest allowed (HEAP_MAX on 64-bit): larger blocks still use mmap
+MMAP_THRESHOLD_BYTES = 32 << 20   # the ceiling of glibc's own dynamic threshold; larger blocks still use mmap
 TRIM_THRESHOLD_BYTES = 256 << 20
 
 
