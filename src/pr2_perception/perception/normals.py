@@ -4,10 +4,11 @@ A point's normal is the eigenvector of the smallest eigenvalue of its neighbourh
 point within the radius, or its k nearest), solved in closed form for all points at once the way PCL's eigen33
 does (the roots of the characteristic cubic, then the widest cross product of two rows of C - lambda*I), in
 float64, and flipped to face the viewpoint. python-pcl's NormalEstimation gives the same normals to ~1e-6 (the test
-compares them); Open3D's too. Neighbourhoods come from one KD-tree pair search over every cluster of a frame, or
-from the pairs the caller already has (the pipeline's clustering searches once for both), and never cross a
-cluster. Scene 3's eight clusters at 640x480: python-pcl took 3.9 ms, one call per cluster; this takes about 2 ms
-with its own search, and the shared search saves most of that search (measured with bench/callback_bench.py).
+compares them; Open3D's too), except at a point with 3-5 neighbours seen edge-on, where float32 or float64 decides
+an arbitrary sign. Neighbourhoods come from one KD-tree pair search over every cluster of a frame, or from the pairs
+the caller already has (the pipeline's clustering searches once for both), and never cross a cluster. Scene 3's
+eight clusters at 640x480: python-pcl took 3.9 ms, one call per cluster; this takes 2.2 ms with its own search and
+1.5 ms with the pipeline's pairs (measured around bench/callback_bench.py's callback).
 """
 import numpy as np
 from scipy.sparse import coo_matrix
