@@ -171,9 +171,9 @@ def extract_features_of_clusters(clusters, config=None, backend=None, pairs=None
     """(K,F) float64: extract_features of each of K clusters, everything in one pass over all of them (one
     neighbour search, one bincount per histogram kind; scene 3's eight clusters: measured with
     bench/callback_bench.py). No normal neighbourhood reaches into another cluster. pairs: the (P,2) index pairs,
-    each once, of the points closer than config.normal_radius_m in the clusters concatenated (a pipeline result's
-    cluster_pairs), to skip the search; ignored when a cluster has non-finite rows to drop. `backend` is ignored
-    (see get_normals)."""
+    each once, of the points of one cluster at most config.normal_radius_m apart, indexing the clusters
+    concatenated (a pipeline result's cluster_pairs), to skip the search; ignored when a cluster has non-finite
+    rows to drop. `backend` is ignored (see get_normals)."""
     config = config or FeatureConfig()
     clouds = [_checked_cluster(points) for points in clusters]
     if not clouds:
