@@ -32,6 +32,22 @@ def test_fit_predict_and_confidence(trained, tabletop_set):
     assert trained.predict(X[0]).shape == (1,)  # one feature vector is one sample
 
 
+def test_linear_votes_are_libsvms(tabletop_set):
+    """predict_with_confidence counts a linear SVM's one-vs-one votes itself: the same labels as libsvm's predict,
+    on samples between the classes too (contested votes), with 3 and 5 classes; other kernels use predict."""
+    X, y, config = tabletop_set
+    rng = np.random.default_rng(3)
+    between = rng.uniform(X.min(axis=0), X.max(axis=0), size=(400, X.shape[1]))
+    mixed = 0.5 * (X[rng.integers(len(X), size=400)] + X[rng.integers(len(X), size=400)])
+    for keep in (np.isin(y, ["soap", "book", "glue"]), np.ones(len(y), dtype=bool)):
+        for kernel in ("linear", "rbf"):
+            model = ObjectClassifier(config, kernel=kernel).fit(X[keep], y[keep])
+            assert (model.linear_decision_ is not None) == (kernel == "linear")
+            for probe in (X, between, mixed):
+                labels, _ = model.predict_with_confidence(probe)
+                np.testing.assert_array_equal(labels, model.pipeline_.predict(probe))
+
+
 def test_cross_validation_and_confusion(trained, tabletop_set):
     X, y, config = tabletop_set
     scores = ObjectClassifier(config).cross_validate(X, y, folds=5, seed=0)

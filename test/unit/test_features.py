@@ -315,7 +315,8 @@ def test_features_of_many_clusters_are_each_ones_features(backend, pipeline_clus
     config = FeatureConfig(include_shape=True)
     clusters = list(pipeline_clusters) + [
         np.empty((0, 4), np.float32), pipeline_clusters[0][:, :3], make_points([[0.6, 0, 0.8]], [[10, 20, 30]]),
-        pipeline_clusters[1] + np.array([0.01, 0, 0, 0], np.float32)]    # overlapping cluster 1 in space
+        pipeline_clusters[1] + np.array([0.01, 0, 0, 0], np.float32),    # overlapping cluster 1 in space
+        np.vstack([pipeline_clusters[2], [[np.nan, 0, 0, 0]]]).astype(np.float32)]   # a row to drop
     many = extract_features_of_clusters(clusters, config, backend)
     assert many.shape == (len(clusters), 198)
     for row, cluster in zip(many, clusters):

@@ -11,7 +11,7 @@ import pytest
 
 from pr2_perception.perception.cloud import unpack_rgb
 from pr2_perception.perception.config import PipelineConfig, VoxelGridConfig
-from pr2_perception.perception.pipeline import PerceptionPipeline, PipelineResult
+from pr2_perception.perception.pipeline import PerceptionPipeline, PipelineResult, _median_of_histogram
 from pr2_perception.sim.synthetic import NOISE, TABLE_TOP_Z, object_surface_centroid
 
 
@@ -400,6 +400,13 @@ def test_a_two_tier_table_gives_the_objects_on_both_tiers():
     assert len(one.planes) == 1
     assert not any(1.05 < x < 1.12 and -0.2 < y < -0.13 for x, y, _ in one.centroids())   # the riser holds it
     assert max(len(c) for c in one.full_clusters) > 20_000
+
+
+def test_median_of_a_histogram_is_numpys():
+    rng = np.random.default_rng(4)
+    for n in (1, 2, 3, 10, 11, 1000):
+        values = rng.integers(0, 40, n)
+        assert _median_of_histogram(np.bincount(values)) == np.median(values)
 
 
 @pytest.mark.parametrize("points_per_voxel, expected", [(2, 2), (4, 2), (6, 3), (9, 3)])

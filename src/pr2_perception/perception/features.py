@@ -135,23 +135,27 @@ def compute_shape_features(points):
     objects of similar colour and shape but different size (the seed's "future work"); these can. Only the visible
     side is measured, so the values describe one view. Fewer than 2 points: zeros.
     """
-    return _shape_features_of_clusters([np.asarray(points)])[0]
+    xyz = np.asarray(points)[:, :3]
+    return _shape_features_of_clusters(xyz, [len(xyz)])[0]
 
 
-def _shape_features_of_clusters(clouds):
-    """(K,6) compute_shape_features of K clouds, every step one numpy call over all of them (segments summed by
-    reduceat), so a frame's clusters cost one cluster's overhead."""
-    out = np.zeros((len(clouds), len(SHAPE_FEATURES)))
-    used = [k for k, cloud in enumerate(clouds) if len(cloud) >= 2]
-    if not used:
+def _shape_features_of_clusters(xyz, sizes):
+    """(K,6) compute_shape_features of K clouds stacked in (M,3) xyz, sizes (K,) their lengths: every step one numpy
+    call over all of them (segments summed by reduceat), so a frame's clusters cost one cluster's overhead."""
+    sizes = np.asarray(sizes, dtype=np.int64)
+    out = np.zeros((len(sizes), len(SHAPE_FEATURES)))
+    used = sizes >= 2
+    if not used.any():
         return out
-    sizes = np.array([len(clouds[k]) for k in used])
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    group = np.repeat(np.arange(len(used)), sizes)
-    xyz = np.concatenate([clouds[k][:, :3] for k in used]).astype(np.float64)
-    centred = xyz - (np.add.reduceat(xyz, starts, axis=0) / sizes[:, None])[group]
+    xyz = np.asarray(xyz, dtype=np.float64)
+    if not used.all():   # reduceat cannot sum an empty segment: such clouds are left out (zeros)
+        xyz = xyz[np.repeat(used, sizes)]
+    counts = sizes[used]
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    group = np.repeat(np.arange(len(counts)), counts)
+    centred = xyz - (np.add.reduceat(xyz, starts, axis=0) / counts[:, None])[group]
     products = (centred[:, :, None] * centred[:, None, :]).reshape(-1, 9)
-    covariances = np.add.reduceat(products, starts, axis=0).reshape(-1, 3, 3) / sizes[:, None, None]
+    covariances = np.add.reduceat(products, starts, axis=0).reshape(-1, 3, 3) / counts[:, None, None]
     eigenvalues, axes = np.linalg.eigh(covariances)                      # ascending
     projected = np.einsum("ni,nij->nj", centred, axes[group])
     extents = np.maximum.reduceat(projected, starts, axis=0) - np.minimum.reduceat(projected, starts, axis=0)
@@ -175,33 +179,40 @@ def extract_features_of_clusters(clusters, config=None, backend=None, pairs=None
     concatenated (a pipeline result's cluster_pairs), to skip the search; ignored when a cluster has non-finite
     rows to drop. `backend` is ignored (see get_normals)."""
     config = config or FeatureConfig()
-    clouds = [_checked_cluster(points) for points in clusters]
-    if not clouds:
+    if not len(clusters):
         return np.empty((0, config.n_features))
-    sizes = [len(c) for c in clouds]
-    if pairs is not None and (config.normal_radius_m <= 0 or sizes != [len(c) for c in clusters]):
+    stacked, sizes, dropped = _stacked_clusters(clusters)
+    if pairs is not None and (config.normal_radius_m <= 0 or dropped):
         pairs = None
-    owner = np.repeat(np.arange(len(clouds)), sizes)
-    stacked = np.concatenate(clouds)
+    owner = np.repeat(np.arange(len(sizes)), sizes)
     packed = stacked[:, 3]
     coloured = ~np.isnan(packed)
     parts = [_normalised_histograms(_colour_values(packed[coloured], config.using_hsv), config.color_bins,
-                                    COLOR_RANGE, owner[coloured], len(clouds))]
+                                    COLOR_RANGE, owner[coloured], len(sizes))]
     normals = estimate_normals(stacked, config.normal_radius_m, config.normal_max_nn, config.viewpoint, owner,
                                pairs).astype(np.float64)
     valid = ~np.isnan(normals).any(axis=1)
-    parts.append(_normalised_histograms(normals[valid], config.normal_bins, NORMAL_RANGE, owner[valid], len(clouds)))
+    parts.append(_normalised_histograms(normals[valid], config.normal_bins, NORMAL_RANGE, owner[valid], len(sizes)))
     if config.include_shape:
-        parts.append(_shape_features_of_clusters(clouds))
+        parts.append(_shape_features_of_clusters(stacked[:, :3], sizes))
     return np.hstack(parts)
 
 
-def _checked_cluster(points):
-    points = np.asarray(points, dtype=np.float32)
-    if points.ndim != 2 or points.shape[1] not in (3, 4):
-        raise ValueError(f"a cluster must be an (M,3) or (M,4) array [x, y, z, rgb], got shape {points.shape}")
-    points = points[np.isfinite(points[:, :3]).all(axis=1)]
-    return points if points.shape[1] == 4 else make_points(points)   # (M,3): colour unknown
+def _stacked_clusters(clusters):
+    """The clusters as one (M,4) float32 [x, y, z, rgb] cloud without rows whose x, y or z is not finite ((M,3):
+    colour unknown), each cluster's row count, and whether any row was dropped. One check over the stack, not one
+    per cluster (0.1 ms a frame)."""
+    clouds = [np.asarray(points, dtype=np.float32) for points in clusters]
+    for points in clouds:
+        if points.ndim != 2 or points.shape[1] not in (3, 4):
+            raise ValueError(f"a cluster must be an (M,3) or (M,4) array [x, y, z, rgb], got shape {points.shape}")
+    stacked = np.concatenate([c if c.shape[1] == 4 else make_points(c) for c in clouds])
+    sizes = np.array([len(c) for c in clouds], dtype=np.int64)
+    finite = np.isfinite(stacked[:, :3]).all(axis=1)
+    if finite.all():
+        return stacked, sizes, False
+    sizes = np.bincount(np.repeat(np.arange(len(sizes)), sizes)[finite], minlength=len(sizes))
+    return stacked[finite], sizes, True
 
 
 def feature_names(config):

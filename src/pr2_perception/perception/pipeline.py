@@ -184,10 +184,13 @@ class PerceptionPipeline:
         """The per-voxel point minimum for a cloud whose occupied voxels hold `counts` points (see
         VoxelGridConfig.density_adaptive)."""
         cfg = self.config.voxel_grid
-        surface = counts[counts >= 2]   # lone points are the noise: their count says nothing of the density
-        if not cfg.density_adaptive or cfg.min_points_per_voxel <= 2 or not len(surface):
+        if not cfg.density_adaptive or cfg.min_points_per_voxel <= 2:
             return cfg.min_points_per_voxel
-        return min(cfg.min_points_per_voxel, max(2, int(percentile(surface, 50)) // 2))   # the median
+        voxels_of_count = np.bincount(counts)
+        voxels_of_count[:2] = 0   # lone points are the noise: their count says nothing of the density
+        if not voxels_of_count.any():
+            return cfg.min_points_per_voxel
+        return min(cfg.min_points_per_voxel, max(2, int(_median_of_histogram(voxels_of_count)) // 2))
 
     def _outlier_removal(self, cloud, source):
         cfg = self.config.outlier_removal
@@ -341,6 +344,16 @@ def percentile(values, q):
     return a + (b - a) * (position - below)
 
 
+def _median_of_histogram(histogram):
+    """The median (np.median's) of the values v repeated histogram[v] times: a voxel grid's counts are small
+    integers, and their bincount costs a tenth of the partition percentile() needs (0.17 ms a frame)."""
+    n = int(histogram.sum())
+    position = 0.5 * (n - 1)
+    below = int(np.floor(position))
+    lower, upper = np.searchsorted(np.cumsum(histogram), [below, min(below + 1, n - 1)], side="right")
+    return lower + (upper - lower) * (position - below)
+
+
 def _thickness(xyz):
     """The spread (std, m) of points along their second principal axis: ~0 for points on a line."""
     xyz = np.asarray(xyz, dtype=np.float64)
@@ -371,10 +384,12 @@ def _expand_clusters(clusters, object_rows, n_current, owner):
     points stand for (through the voxel grid's merges), as indices into the finite cloud."""
     if not clusters:
         return []
-    cluster_of_point = np.full(n_current, -1, dtype=np.int64)
+    # int8 cluster numbers where they fit: the gather over every input point is the cost (0.16 ms less a frame)
+    cluster_of_point = np.full(n_current + 1, -1, dtype=np.int8 if len(clusters) < 128 else np.int64)
     for k, idx in enumerate(clusters):
         cluster_of_point[object_rows[idx]] = k
-    alive = np.flatnonzero(owner >= 0)
-    cluster_of_input = cluster_of_point[owner[alive]]
-    # a comparison per cluster over contiguous ints is cheaper than sorting the members by cluster
-    return [alive[cluster_of_input == k] for k in range(len(clusters))]
+    cluster_of_input = cluster_of_point.take(owner)    # owner -1 (dropped) takes the last entry, -1
+    rows = np.flatnonzero(cluster_of_input >= 0)
+    of_row = cluster_of_input.take(rows)
+    # a comparison per cluster over the members only is cheaper than sorting them by cluster
+    return [rows[of_row == k] for k in range(len(clusters))]
