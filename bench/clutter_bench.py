@@ -8,10 +8,11 @@ object partly hidden behind another and, optionally, distractor models the class
         [--width 640 --height 480] [--png results/clutter.png]
 
 For each gap and backend: trained objects visible in the camera (at least 30 points in the crop, over at least
-min_cluster_size voxels: what a cluster needs), labelled (exactly one cluster, mostly that object,
-with its name), wrong labels, missing, extra clusters (mostly table, robot or noise), distractors accepted (given any
-name but unknown) out of those seen, and the centroid error of the labelled ones against the visible surface's
-centroid. Truth comes from the simulator's per-point body ids (evaluation only). --png plots recall against gap.
+min_cluster_size voxels the voxel grid keeps, each with the points it needs: what a cluster needs), labelled
+(exactly one cluster, mostly that object, with its name), wrong labels, missing, extra clusters (mostly table, robot
+or noise), distractors accepted (given any name but unknown) out of those seen, and the centroid error of the
+labelled ones against the visible surface's centroid. Truth comes from the simulator's per-point body ids
+(evaluation only). --png plots recall against gap.
 """
 import argparse
 import os
@@ -43,6 +44,7 @@ def run(args):
     backends = args.backends.split(",") if args.backends else available_backends()
     recognizers = {b: ObjectRecognizer(PerceptionPipeline(config, backend=b), classifier, args.min_confidence)
                    for b in backends}
+    voxel_minimum = PerceptionPipeline(config).voxel_minimum   # what visible means: see visible_objects
     distractors = [d for d in args.distractors.split(",") if d]
     per_layout = min(args.distractors_per_layout, len(distractors))
     camera = CameraConfig(width=args.width, height=args.height)
@@ -63,7 +65,8 @@ def run(args):
                 names = sim.body_names()
                 visible = visible_objects(sim.capture(noise=False), names, layout.objects, crop=crop_mask(config),
                                           min_voxels=config.clustering.min_cluster_size,
-                                          leaf_size_m=config.voxel_grid.leaf_size_m)
+                                          leaf_size_m=config.voxel_grid.leaf_size_m,
+                                          voxel_minimum=voxel_minimum)
                 frame = sim.capture()
             for b, recognizer in recognizers.items():
                 tick = time.perf_counter()

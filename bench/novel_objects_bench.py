@@ -102,9 +102,11 @@ def report(classifier, test, course, pair, distractors, min_confidence):
         ("distractors accepted", is_distractor, labels != UNKNOWN_LABEL),
     ]
     width = max(len(r[0]) for r in rows)
-    print(f"\nhistogram map {classifier.histogram_map}\n{'':<{width}}  {'full views':>18}  {'partial views':>18}")
+    print(f"\nhistogram map {classifier.histogram_map}\n{'':<{width}}  {'full views':>18}  {'partial views':>18}"
+          f"  {'all views':>18}")
     for name, views, hit in rows:
-        print(f"{name:<{width}}  {share(hit[views & ~partial]):>18}  {share(hit[views & partial]):>18}")
+        print(f"{name:<{width}}  {share(hit[views & ~partial]):>18}  {share(hit[views & partial]):>18}"
+              f"  {share(hit[views]):>18}")
     print("accepted distractors by the label given:")
     for name in distractors:
         given = labels[truth == name]

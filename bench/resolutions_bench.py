@@ -7,10 +7,11 @@ trained at 640x480, and are there phantom objects?
         [--resolutions 320x240,640x480,1024x576] [--backend auto]
 
 For each resolution, scenes 1-3 (config/worlds/test1-3.yaml) with --seeds noise seeds each: visible objects (at least
-30 clean points in the crop, over at least min_cluster_size voxels) labelled, wrong labels, and two kinds of
-clusters that should not be there: phantoms (mostly no object: table, robot, noise) and fragments (a second cluster
-of an object that already has one, labelled or not); the centroid error of the labelled ones against their visible
-surface; the median recognition time. Truth comes from the simulator's per-point body ids (evaluation only).
+30 clean points in the crop, over at least min_cluster_size voxels the voxel grid keeps) labelled, wrong labels, and
+two kinds of clusters that should not be there: phantoms (mostly no object: table, robot, noise) and fragments (a
+second cluster of an object that already has one, labelled or not); the centroid error of the labelled ones against
+their visible surface; the median recognition time. Truth comes from the simulator's per-point body ids (evaluation
+only).
 """
 import argparse
 import os
@@ -63,7 +64,8 @@ def run(args):
                     names = sim.body_names()
                     visible = visible_objects(sim.capture(noise=False), names, [o.name for o in scene.objects],
                                               crop=crop_mask(config), min_voxels=config.clustering.min_cluster_size,
-                                              leaf_size_m=config.voxel_grid.leaf_size_m)
+                                              leaf_size_m=config.voxel_grid.leaf_size_m,
+                                              voxel_minimum=recognizer.pipeline.voxel_minimum)
                     frame = sim.capture()
                 tick = time.perf_counter()
                 recognition = recognizer.recognize(frame.points)

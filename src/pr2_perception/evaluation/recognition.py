@@ -14,7 +14,7 @@ import numpy as np
 from ..labels import UNKNOWN_LABEL
 from ..perception.cloud import PointColumns
 from ..perception.pipeline import PerceptionPipeline
-from ..perception.voxels import first_per_voxel
+from ..perception.voxels import first_per_voxel, voxel_grid
 
 
 @dataclass
@@ -48,23 +48,35 @@ def crop_mask(config):
 
 
 def visible_objects(clean_frame, body_names, names, min_visible_points=30, crop=None, min_voxels=None,
-                    leaf_size_m=0.01):
+                    leaf_size_m=0.01, voxel_minimum=None):
     """name -> (visible surface centroid (3,), point count) of each named object seen in a noise-free frame;
     crop(points) -> mask limits it to what the pipeline's crop keeps. min_voxels: the object must also cover that
     many voxels of leaf_size_m (give the pipeline's min_cluster_size: less than that, no cluster could hold it;
-    measured in clutter, such objects show 40-50 points, a 2 x 2 cm corner behind another object)."""
+    measured in clutter, such objects show 40-50 points, a 2 x 2 cm corner behind another object).
+    voxel_minimum(counts) -> points a voxel needs (give the pipeline's PerceptionPipeline.voxel_minimum): then only
+    voxels the pipeline's voxel grid keeps count, as only those can be in a cluster (measured in clutter: corners of
+    43-51 points cover 8-11 voxels, of which 6-7 hold the 3 points a 640 x 480 frame's voxel needs)."""
     points, body = clean_frame.points, clean_frame.body
     if crop is not None:
         keep = crop(points)
         points, body = points[keep], body[keep]
+    kept_voxel = None
+    if min_voxels and voxel_minimum is not None:
+        grid = voxel_grid(points[:, :3], leaf_size_m)
+        kept_voxel = grid.counts >= voxel_minimum(grid.counts)
     by_name = {v: k for k, v in body_names.items()}
     out = {}
     for name in names:
         mask = body == by_name.get(name, -999)
         if int(mask.sum()) < min_visible_points:
             continue
-        if min_voxels and len(first_per_voxel(points[mask, :3], leaf_size_m)) < min_voxels:
-            continue
+        if min_voxels:
+            if kept_voxel is not None:
+                voxels = np.unique(grid.point_voxel[mask])
+                if int(kept_voxel[voxels].sum()) < min_voxels:
+                    continue
+            elif len(first_per_voxel(points[mask, :3], leaf_size_m)) < min_voxels:
+                continue
         out[name] = (points[mask, :3].astype(np.float64).mean(axis=0), int(mask.sum()))
     return out
 
