@@ -49,7 +49,7 @@ def estimate_normals(points, radius_m=0.03, max_nn=0, viewpoint=HEAD_CAMERA_XYZ,
     if radius_m > 0:
         if pairs is None:
             pairs = neighbour_pairs(xyz, radius_m)
-            pairs = pairs[groups.take(pairs[:, 0]) == groups.take(pairs[:, 1])]
+            pairs = pairs[groups[pairs[:, 0]] == groups[pairs[:, 1]]]
         moments = _moments_of_pairs(centred, pairs)
     else:
         moments = _moments_of_nearest(centred, groups, max_nn)

@@ -374,8 +374,9 @@ def _pairs_of_clusters(pairs, clusters, n_objects):
         position[idx] = np.arange(start, start + len(idx))
         cluster_of[idx] = k
         start += len(idx)
-    a, b = np.take(position, pairs[:, 0]), np.take(position, pairs[:, 1])
-    same = (a >= 0) & (np.take(cluster_of, pairs[:, 0]) == np.take(cluster_of, pairs[:, 1]))
+    first, second = pairs[:, 0], pairs[:, 1]    # 1-D gathers index (numpy 2.2's 1-D take() is 3x slower)
+    a, b = position[first], position[second]
+    same = (a >= 0) & (cluster_of[first] == cluster_of[second])
     return np.column_stack([a[same], b[same]])
 
 
@@ -388,8 +389,8 @@ def _expand_clusters(clusters, object_rows, n_current, owner):
     cluster_of_point = np.full(n_current + 1, -1, dtype=np.int8 if len(clusters) < 128 else np.int64)
     for k, idx in enumerate(clusters):
         cluster_of_point[object_rows[idx]] = k
-    cluster_of_input = cluster_of_point.take(owner)    # owner -1 (dropped) takes the last entry, -1
+    cluster_of_input = cluster_of_point[owner]    # owner -1 (dropped) indexes the last entry, -1
     rows = np.flatnonzero(cluster_of_input >= 0)
-    of_row = cluster_of_input.take(rows)
+    of_row = cluster_of_input[rows]
     # a comparison per cluster over the members only is cheaper than sorting them by cluster
     return [rows[of_row == k] for k in range(len(clusters))]

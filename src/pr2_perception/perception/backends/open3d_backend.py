@@ -12,6 +12,10 @@ import open3d as o3d  # noqa: E402
 
 o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
 
+# RANSAC stops once a better plane is this unlikely, PCL's SACSegmentation default (Open3D's, 1 - 1e-8, runs ~4x
+# the iterations: scene 3's 1600-voxel sample, Open3D 0.19, 0.94 ms against 0.27, the same plane and inliers)
+RANSAC_PROBABILITY = 0.99
+
 
 def _cloud(xyz):
     pcd = o3d.geometry.PointCloud()
@@ -42,7 +46,8 @@ class Open3dBackend(Backend):
         if hasattr(o3d.utility, "random"):  # 0.16+: make RANSAC repeatable
             o3d.utility.random.seed(self.seed)
         plane, inliers = _cloud(xyz).segment_plane(
-            distance_threshold=float(distance_threshold_m), ransac_n=3, num_iterations=int(max_iterations))
+            distance_threshold=float(distance_threshold_m), ransac_n=3, num_iterations=int(max_iterations),
+            probability=RANSAC_PROBABILITY)
         plane = np.asarray(plane, dtype=np.float64)
         norm = np.linalg.norm(plane[:3])
         if not inliers or not np.isfinite(norm) or norm == 0:
