@@ -201,7 +201,7 @@ def extract_features_of_clusters(clusters, config=None, backend=None, pairs=None
 def _stacked_clusters(clusters):
     """The clusters as one (M,4) float32 [x, y, z, rgb] cloud without rows whose x, y or z is not finite ((M,3):
     colour unknown), each cluster's row count, and whether any row was dropped. One check over the stack, not one
-    per cluster (0.1 ms a frame)."""
+    per cluster."""
     clouds = [np.asarray(points, dtype=np.float32) for points in clusters]
     for points in clouds:
         if points.ndim != 2 or points.shape[1] not in (3, 4):
