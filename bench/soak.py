@@ -46,7 +46,7 @@ LAUNCH_FILE = os.path.join(ROOT, "launch", "pick_place_project.launch")
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 CALLER = "/soak_bench"
 # The children get the environment as it is now: importing callback_bench sets OMP_NUM_THREADS=1 for itself,
-# which must not leak into perception_node (it would run single-threaded, unlike in pick_place_project.launch).
+# which must not leak into perception_node (the node sets its own limit, ~compute_threads, as the launch file runs it).
 BASE_ENV = dict(os.environ)
 
 

@@ -27,6 +27,8 @@
   <arg name="execute" default="false"/>
   <arg name="backend" default="auto"/>
   <arg name="min_confidence" default="0.6"/>
+  <!-- BLAS/OpenMP threads perception_node may use (0: one per core; more only spin on a frame's small algebra) -->
+  <arg name="compute_threads" default="1"/>
   <!-- evaluation: pr2_sim writes pick outcomes (simulator truth) and an overhead PNG after each pick here -->
   <arg name="report_dir" default=""/>
   <!-- wall time pick_place_routine may spend planning one request (s); the world keeps stepping meanwhile -->
@@ -56,6 +58,7 @@
     <param name="output_dir" value="$(arg output_dir)"/>
     <param name="execute" value="$(arg execute)"/>
     <param name="min_confidence" value="$(arg min_confidence)"/>
+    <param name="compute_threads" value="$(arg compute_threads)"/>
   </node>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find pr2_perception)/config/pr2_perception.rviz"/>

@@ -19,6 +19,7 @@ from geometry_msgs.msg import Point
 from sensor_msgs.msg import JointState, PointCloud2
 from visualization_msgs.msg import Marker, MarkerArray
 
+from ..compute_threads import limit_threads
 from ..perception.classifier import ClassifierError
 from ..perception.cloud import (CloudFormatError, array_to_cloud_msg, cloud_msg_columns, make_points)
 from ..perception.backends import BackendUnavailable
@@ -31,7 +32,8 @@ from ..validation import Checked, InputError, spec
 from .pr2_mover import Pr2Mover
 
 USAGE = """usage: rosrun pr2_perception perception_node _model_path:=MODEL.npz [_backend:=auto] [_min_confidence:=0.6]
-             [_output_dir:=DIR] [_stable_frames:=3] [_execute:=false] [_frame_id:=world] [pipeline params...]
+             [_output_dir:=DIR] [_stable_frames:=3] [_execute:=false] [_frame_id:=world] [_compute_threads:=1]
+             [pipeline params...]
 
 Subscribes /pr2/world/points (remappable: /pr2/world/points:=/your/points). Publishes /pcl_noise_filtered,
 /pcl_downsampled, /pcl_passthrough, /pcl_table, /pcl_objects, /pcl_cluster, /object_markers (MarkerArray) and
@@ -66,6 +68,7 @@ class PerceptionNodeConfig(Checked):
     look_around: bool = True       # with execute: turn to the side tables for the collision map first
     turn_tolerance_rad: float = spec(0.01, gt=0)
     turn_timeout_s: float = spec(60.0, gt=0)
+    compute_threads: int = spec(1, ge=0)   # BLAS/OpenMP threads (0: one per core); see compute_threads.py
 
     @classmethod
     def from_params(cls, private):
@@ -284,6 +287,7 @@ def main(argv=None):
     # pauses would otherwise land on some clouds' latency
     gc.freeze()
     keep_freed_memory()   # each cloud's temporaries reuse the last one's memory instead of new pages
+    limit_threads(node.config.compute_threads)   # a frame's linear algebra is small: spare threads only spin
     node.start()
     rospy.spin()
     return 0

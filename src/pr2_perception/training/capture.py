@@ -24,6 +24,7 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..compute_threads import single_threaded
 from ..manipulation.pick_list import read_pick_list
 from ..perception.config import ConfigError, PipelineConfig
 from ..perception.features import FeatureConfig
@@ -138,17 +139,6 @@ def capture_one(source, extractor, model, index, seed, max_tries, partial_fracti
 
 _WORKER = None  # (source, extractor, settings) of a worker process
 _LIMITS = None
-
-
-def single_threaded():
-    """Context that limits BLAS/OpenMP to one thread: a multi-threaded BLAS sums in another order, and the shape
-    feature's PCA then differs in the last bits between a parent and a --jobs worker (measured: 1e-15)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - sklearn depends on it
-        import contextlib
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=1)
 
 
 def _in_process_source(settings):
