@@ -6,7 +6,8 @@ the pick list the way pr2_mover does (manipulation.pick_session): before each re
 (ObjectRecognizer with the trained model), the request goes to the first pending item it shows, and the collision
 map (the perceived table and objects, the side tables seen while turned, the target removed) goes with it to
 PickPlaceExecutor. Scored from the simulator's final state: pick-list items in their correct dropbox, dropped (held,
-then not in a box), knocked over (another object moved > 2 cm or left the table), unreachable, grasp failures,
+then not in a box), knocked over (another object moved > 2 cm or left the table), unreachable, grasp failures
+(nothing grasped, or lost in the lift straight up from the grasp, back where it stood),
 simulated seconds per pick.
 
     python3 bench/layouts_bench.py [--layouts 30] [--first-seed 0 | --seeds S ...] [--models-dir DIR]

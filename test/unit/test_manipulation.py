@@ -546,3 +546,38 @@ def test_rejections_read_as_one_line():
     out = PickPlaceOutcome(False, "", 0.0, rejections={"torso lift": 2, "descent hits map": 5})
     assert out.rejections_text() == "descent hits map 5, torso lift 2"
     assert PickPlaceOutcome(True, "", 0.0).rejections_text() == ""
+
+
+def test_an_object_lost_in_the_lift_is_a_grasp_that_did_not_hold():
+    """Lost going straight up from the grasp, the object falls back where it stood: a grasp failure (the session
+    tries it again from a fresh look), not a drop; the arm goes home."""
+    with Simulator(seed=0) as sim:
+        sim.load_scene(1)
+        truth = true_surface_centroids(sim, sim.object_names())
+        cmap = perceived_map(sim, truth["soap2"])
+        executor = PickPlaceExecutor(sim)
+        monitor = executor._grip_monitor
+
+        body = sim._body_models["soap2"][0]
+        friction = p.getDynamicsInfo(body, -1, physicsClientId=sim.client)[1]
+
+        def slippery(arm):        # once the grip is watched (the lift) the object slides out, and stops once out
+            p.changeDynamics(body, -1, lateralFriction=0.0, physicsClientId=sim.client)
+            lost = monitor(arm)
+
+            def watch():
+                why = lost()
+                if why:
+                    p.changeDynamics(body, -1, lateralFriction=friction, physicsClientId=sim.client)
+                return why
+            return watch
+        executor._grip_monitor = slippery
+        try:
+            out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX, cmap)
+        finally:
+            executor.close()
+        assert out.grasped and not out.success and not out.dropped
+        assert out.failure == "grasp" and "slipped" in out.message
+        states = sim.object_states()
+        assert np.hypot(*np.subtract(states["soap2"].position[:2], truth["soap2"][:2])) < 0.1   # on the table
+        _arm_home(sim, "left")

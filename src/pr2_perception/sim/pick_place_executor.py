@@ -847,7 +847,15 @@ class PickPlaceExecutor:
         if plan.torso and not turn:                      # the torso rises as the arm lifts the object straight up
             self.robot.command_torso(plan.torso)
         lost = yield from self._follow(arm, plan.lift, self.lift_speed, monitor=self._grip_monitor(arm))
-        if not lost and turn:
+        if lost:
+            # lost going straight up from the grasp: the object falls back where it stood, so the grasp did not
+            # hold rather than the object being dropped (the jaws had closed on an eraser's corner, layouts_bench
+            # layout 16); the pick can be tried again from a fresh look. The fingers stay as they are: opened
+            # there, the wide jaws had pushed a neighbour 2 cm (the same layout)
+            out.phases["carry"] = self.sim.sim_time_s - t
+            raise _Abort(f"the grasp did not hold: the object slipped from the fingers as the arm lifted it "
+                         f"({lost}), back onto the table at the pick position", "grasp")
+        if turn:
             lost = yield from self._turn_holding(arm, self._home_yaw + plan.carry_yaw)
         if not lost and plan.torso:
             lost = yield from self._torso_holding(arm, plan.torso)
