@@ -48,6 +48,26 @@ def test_linear_votes_are_libsvms(tabletop_set):
                 np.testing.assert_array_equal(labels, model.pipeline_.predict(probe))
 
 
+def test_linear_probabilities_are_libsvms_coupling(tabletop_set):
+    """A linear SVM's probabilities come from its decision values and the exact solution of libsvm's pairwise
+    coupling: within 5e-3 of its predict_proba (libsvm stops iterating 0.005/k from that solution), on samples
+    between the classes too, summing to 1; predict_proba and predict_with_confidence agree."""
+    X, y, config = tabletop_set
+    rng = np.random.default_rng(4)
+    mixed = 0.5 * (X[rng.integers(len(X), size=400)] + X[rng.integers(len(X), size=400)])
+    for keep in (np.isin(y, ["soap", "book", "glue"]), np.ones(len(y), dtype=bool)):
+        model = ObjectClassifier(config).fit(X[keep], y[keep])
+        for probe in (X, mixed):
+            ours = model.predict_proba(probe)
+            np.testing.assert_allclose(ours, model.pipeline_.predict_proba(probe), rtol=0, atol=5e-3)
+            np.testing.assert_allclose(ours.sum(axis=1), 1.0)
+            labels, confidence, proba = model.predict_with_confidence(probe, return_proba=True)
+            np.testing.assert_array_equal(proba, ours)
+            np.testing.assert_array_equal(confidence, ours[np.arange(len(probe)),
+                                                           np.searchsorted(model.classes_, labels)])
+    assert model.predict_proba(X[:0]).shape == (0, len(model.classes_))
+
+
 def test_cross_validation_and_confusion(trained, tabletop_set):
     X, y, config = tabletop_set
     scores = ObjectClassifier(config).cross_validate(X, y, folds=5, seed=0)

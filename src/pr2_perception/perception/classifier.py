@@ -114,10 +114,15 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
         self.classes_ = self.pipeline_.classes_
         self.training_X_, self.training_y_ = X, y   # the model file stores the training set, not the fitted state
         self._fit_novelty(X, y)
+        scaler = self.pipeline_.named_steps["scale"]
+        # the map and the scaling as numpy steps: sklearn's checks of each step cost 0.1 ms a call (measured)
+        self.scaling_ = (histogram_width(self.features_) if "map" in self.pipeline_.named_steps else 0,
+                         scaler.mean_.copy(), scaler.scale_.copy())
         svc = self.pipeline_[-1]
         # a linear SVM's one-vs-one decision values as one product: svc.coef_ is recomputed on every access
         self.linear_decision_ = ((np.ascontiguousarray(svc.coef_.T), svc.intercept_.copy())
                                  if svc.kernel == "linear" and len(self.classes_) > 2 else None)
+        self.platt_ = (svc.probA_.copy(), svc.probB_.copy())   # each pair's sigmoid over its decision value
         return self
 
     def _fit_novelty(self, X, y):
@@ -141,7 +146,8 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
         """(n,) bool: each cluster unlike every training sample of its label (see the module docstring)."""
         self._require_fitted()
         X = self._checked_features(X)
-        scaled = self.colour_scaler_.transform(X[:, :3 * self.features_.color_bins])
+        scaled = X[:, :3 * self.features_.color_bins] - self.colour_scaler_.mean_   # StandardScaler's transform
+        scaled /= self.colour_scaler_.scale_
         out = np.zeros(len(X), dtype=bool)
         for i, label in enumerate(labels):
             if label not in self.class_trees_:
@@ -167,11 +173,12 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
 
     def predict(self, X):
         self._require_fitted()
-        return self.pipeline_.predict(self._checked_features(X))
+        return self._decide(self._mapped(self._checked_features(X)))[0]
 
     def predict_proba(self, X):
+        """(n, len(classes_)) calibrated probabilities (see _decide)."""
         self._require_fitted()
-        return self.pipeline_.predict_proba(self._checked_features(X))
+        return self._decide(self._mapped(self._checked_features(X)))[1]
 
     def predict_with_confidence(self, X, min_confidence=None, reject_novel=False, return_proba=False):
         """(labels, confidence): the SVM's label (libsvm's vote, as predict()) and its calibrated probability.
@@ -183,11 +190,8 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
         """
         self._require_fitted()
         X = self._checked_features(X)
-        mapped = self.pipeline_[:-1].transform(X)        # the scaling once for both (as Pipeline.predict does)
-        svc = self.pipeline_[-1]
-        labels = self._votes(mapped) if self.linear_decision_ is not None else svc.predict(mapped)
+        labels, proba = self._decide(self._mapped(X))
         labels = labels.astype(object)
-        proba = svc.predict_proba(mapped)
         column = np.searchsorted(self.classes_, labels.astype(str))
         confidence = proba[np.arange(len(X)), column] if len(X) else np.empty(0)
         if reject_novel and len(X):
@@ -197,16 +201,64 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
             labels[confidence < float(min_confidence)] = UNKNOWN_LABEL
         return (labels.astype(str), confidence, proba) if return_proba else (labels.astype(str), confidence)
 
-    def _votes(self, mapped):
-        """svc.predict of a linear SVM with three or more classes from its decision values: libsvm's one-vs-one
-        vote (pair (i, j) votes i when its value is > 0, ties to the lowest class), 0.16 ms less a frame than
-        predict()'s call into libsvm (measured)."""
+    def _mapped(self, X):
+        """X through the pipeline's steps before the SVM, as their transform() computes it: the histograms'
+        square roots, then X -= mean, X /= scale."""
+        n_bins, mean, scale = self.scaling_
+        mapped = sqrt_histograms(X, n_bins) if n_bins else np.array(X, dtype=np.float64)
+        mapped -= mean
+        mapped /= scale
+        return mapped
+
+    def _decide(self, mapped):
+        """(labels, probabilities) of mapped features. A linear SVM with three or more classes: from its one-vs-one
+        decision values, one product with the weights cached at fit: libsvm's vote (_votes) and the pairwise
+        coupling of its Platt probabilities (_coupled); other SVMs: libsvm's predict and predict_proba. libsvm's
+        predict_proba computes every support vector's kernel per sample: 0.67 ms a frame on Debian 13 (0.22 on
+        12), the product and the coupling 0.1 (measured)."""
+        if self.linear_decision_ is None:
+            svc = self.pipeline_[-1]
+            return svc.predict(mapped), svc.predict_proba(mapped)
         weights, intercept = self.linear_decision_
+        values = mapped @ weights + intercept
+        return self._votes(values), self._coupled(values)
+
+    def _votes(self, values):
+        """svc.predict from the one-vs-one decision values: libsvm's vote (pair (i, j) votes i when its value is
+        > 0, ties to the lowest class)."""
         k = len(self.classes_)
         first, second = np.triu_indices(k, 1)            # libsvm's pair order: (0,1), (0,2), ..., (k-2,k-1)
-        winner = np.where(mapped @ weights + intercept > 0, first, second)
+        winner = np.where(values > 0, first, second)
         votes = (winner[:, :, None] == np.arange(k)).sum(axis=1)
         return self.classes_[np.argmax(votes, axis=1)]
+
+    def _coupled(self, values):
+        """(n, k) class probabilities from the one-vs-one decision values, as libsvm's predict_proba: each pair's
+        Platt sigmoid (clipped to [1e-7, 1 - 1e-7]), coupled by Wu, Lin and Weng's second method, which minimises
+        p'Qp over the probabilities summing to 1. libsvm iterates to within 0.005/k of that minimum; this solves its
+        linear system exactly, so the two differ by the iteration's slack: the built-in model's eight classes at most
+        1.5e-3, 6e-5 on average, over its training views and their pairwise mixtures; three classes up to 2.3e-3
+        (measured; the test allows 5e-3)."""
+        k = len(self.classes_)
+        if not len(values):
+            return np.zeros((0, k))
+        prob_a, prob_b = self.platt_
+        f = values * prob_a + prob_b
+        e = np.exp(-np.abs(f))                           # libsvm's two-sided form: no overflow, no cancellation
+        r = np.clip(np.where(f >= 0, e / (1 + e), 1 / (1 + e)), 1e-7, 1 - 1e-7)   # P(first of the pair)
+        first, second = np.triu_indices(k, 1)
+        pair = np.zeros((len(values), k, k))
+        pair[:, first, second], pair[:, second, first] = r, 1 - r      # pair[i, j]: P(i | i or j)
+        system = np.zeros((len(values), k + 1, k + 1))
+        q = system[:, :k, :k]
+        q[...] = -pair * pair.transpose(0, 2, 1)                       # Q[t, j] = -r_jt r_tj
+        diagonal = np.arange(k)
+        q[:, diagonal, diagonal] = (pair * pair).sum(axis=1)           # Q[t, t] = sum over j of r_jt^2
+        system[:, :k, k] = system[:, k, :k] = 1.0                      # the constraint: p sums to 1
+        rhs = np.zeros((len(values), k + 1, 1))
+        rhs[:, k] = 1.0
+        p = np.maximum(np.linalg.solve(system, rhs)[:, :k, 0], 0.0)
+        return p / p.sum(axis=1, keepdims=True)
 
     def cross_validate(self, X, y, folds=5, seed=0):
         """Accuracy per fold of StratifiedKFold(folds, shuffled with `seed`); fits copies, self is untouched."""

@@ -20,7 +20,7 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from ..head_camera import HEAD_CAMERA_XYZ
 from ..validation import Checked, require, spec
 from ..yaml_file import read_yaml
-from .cloud import make_points, rgb_to_hsv, unpack_rgb
+from .cloud import make_points, rgb_to_hsv, segment_covariances, unpack_rgb
 from .config import ConfigError
 from .normals import estimate_normals
 
@@ -140,8 +140,8 @@ def compute_shape_features(points):
 
 
 def _shape_features_of_clusters(xyz, sizes):
-    """(K,6) compute_shape_features of K clouds stacked in (M,3) xyz, sizes (K,) their lengths: every step one numpy
-    call over all of them (segments summed by reduceat), so a frame's clusters cost one cluster's overhead."""
+    """(K,6) compute_shape_features of K clouds stacked in (M,3) xyz, sizes (K,) their lengths, all at once
+    (cloud.segment_covariances)."""
     sizes = np.asarray(sizes, dtype=np.int64)
     out = np.zeros((len(sizes), len(SHAPE_FEATURES)))
     used = sizes >= 2
@@ -151,11 +151,7 @@ def _shape_features_of_clusters(xyz, sizes):
     if not used.all():   # reduceat cannot sum an empty segment: such clouds are left out (zeros)
         xyz = xyz[np.repeat(used, sizes)]
     counts = sizes[used]
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    group = np.repeat(np.arange(len(counts)), counts)
-    centred = xyz - (np.add.reduceat(xyz, starts, axis=0) / counts[:, None])[group]
-    products = (centred[:, :, None] * centred[:, None, :]).reshape(-1, 9)
-    covariances = np.add.reduceat(products, starts, axis=0).reshape(-1, 3, 3) / counts[:, None, None]
+    centred, covariances, starts, group = segment_covariances(xyz, counts)
     eigenvalues, axes = np.linalg.eigh(covariances)                      # ascending
     projected = np.einsum("ni,nij->nj", centred, axes[group])
     extents = np.maximum.reduceat(projected, starts, axis=0) - np.minimum.reduceat(projected, starts, axis=0)
