@@ -58,10 +58,12 @@ def rgb_to_hsv(rgb):
 
 
 def centroid_xyz(points):
-    """(3,) float64 mean x, y, z of (N,3|4) points (the pick position of a cluster). One BLAS product: a third of
-    the time of astype(float64).mean(axis=0), whose reduction over a 3-wide axis does not vectorise (measured)."""
-    xyz = np.asarray(points)[:, :3]
-    return np.ones(len(xyz)) @ xyz.astype(np.float64) / len(xyz)
+    """(3,) float64 mean x, y, z of (N,3|4) points (the pick position of a cluster). Each column summed in float64
+    (numpy's pairwise sum) without a float64 copy of the points: for 3.6k points 15 us, against 35-77 us for a BLAS
+    product on astype(float64) and more for mean(axis=0), whose reduction over a 3-wide axis does not vectorise
+    (measured on Debian 12 and 13)."""
+    xyz = np.asarray(points)
+    return np.array([xyz[:, k].sum(dtype=np.float64) for k in range(3)]) / len(xyz)
 
 
 def segment_covariances(xyz, sizes):

@@ -307,15 +307,15 @@ class PerceptionPipeline:
             return clusters, supports, []
         sizes = np.array([len(idx) for idx in clusters], dtype=np.int64)
         xyz = np.take(objects, np.concatenate(clusters), axis=0)[:, :3].astype(np.float64)  # gathered once
-        _, covariances, starts, group = segment_covariances(xyz, sizes)
+        _, covariances, starts, _ = segment_covariances(xyz, sizes)
         whys = [None] * len(clusters)
-        if any(plane is not None for plane in supports):
-            ups = np.array([np.zeros(4) if p is None else p if p[2] >= 0 else -p for p in supports])
-            heights = np.einsum("ij,ij->i", xyz, ups[group, :3]) + ups[group, 3]   # above the table, not below
-            for k, plane in enumerate(supports):
-                top = percentile(heights[starts[k]:starts[k] + sizes[k]], 98) if plane is not None else np.inf
-                if top < cfg.min_height_m:
-                    whys[k] = f"too flat: its top is {top * 1000:.0f} mm above the table plane"
+        for k, plane in enumerate(supports):
+            if plane is None:
+                continue
+            up = plane if plane[2] >= 0 else -plane                   # heights above the table, not below it
+            top = percentile(xyz[starts[k]:starts[k] + sizes[k]] @ up[:3] + up[3], 98)
+            if top < cfg.min_height_m:
+                whys[k] = f"too flat: its top is {top * 1000:.0f} mm above the table plane"
         if cfg.min_thickness_m > 0:
             # the spread along the second principal axis: ~0 for points on a line
             thickness = np.sqrt(np.maximum(np.linalg.eigvalsh(covariances)[:, 1], 0.0))
