@@ -215,7 +215,7 @@ class ObjectClassifier(ClassifierMixin, BaseEstimator):
         decision values, one product with the weights cached at fit: libsvm's vote (_votes) and the pairwise
         coupling of its Platt probabilities (_coupled); other SVMs: libsvm's predict and predict_proba. libsvm's
         predict_proba computes every support vector's kernel per sample: 0.67 ms a frame on Debian 13 (0.22 on
-        12), the product and the coupling 0.1 (measured)."""
+        12), the product and the coupling 0.15 (measured)."""
         if self.linear_decision_ is None:
             svc = self.pipeline_[-1]
             return svc.predict(mapped), svc.predict_proba(mapped)
