@@ -6,6 +6,7 @@ The real-pick tests take their pick positions from ground-truth visible-surface 
 clean camera points: what a perfect cluster would give), to test manipulation apart from perception; the collision
 map is what the pipeline makes of camera frames (the table, the clusters but the target, the side tables seen
 turned). The executor itself only sees the request, that map and its own camera frame."""
+import contextlib
 import dataclasses
 import math
 from types import SimpleNamespace
@@ -442,21 +443,38 @@ def test_a_slot_beyond_the_reach_from_where_the_robot_stands_is_reached_turned()
     assert (states["soap2"].aabb_min[0] + states["soap2"].aabb_max[0]) / 2 < lo
 
 
+@contextlib.contextmanager
+def _alone(name, seed):
+    """Scene 1 with only `name` on the table: (the simulator, its true surface centroid, the collision map)."""
+    spec = SceneSpec.load(1)
+    spec = dataclasses.replace(spec, objects=tuple(o for o in spec.objects if o.name == name))
+    with Simulator(seed=seed) as sim:
+        sim.load_scene(spec)
+        truth = true_surface_centroids(sim, sim.object_names())
+        yield sim, tuple(truth[name]), perceived_map(sim, truth[name])
+
+
+def _unseen_block(sim, half_extents, centre):
+    """A fixed box put into the world after the map was made."""
+    shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=list(half_extents), physicsClientId=sim.client)
+    p.createMultiBody(0, shape, basePosition=list(centre), physicsClientId=sim.client)
+
+
+def _first_plan(executor, sim, cmap, target, arm, place):
+    """The plan the executor would make for this pick now (its _Plan: the slot, the box estimate)."""
+    return executor._plan_pick(arm, executor._homed(target), executor._homed(place),
+                               (executor._homed(sim.capture().points[:, :3]), None), executor._planning_state(),
+                               executor._homed(cmap), None, 0, None, None)[1]
+
+
 def test_an_arm_held_up_by_something_the_map_does_not_show_fails_and_goes_home():
     """A block the camera never saw (put there after the map was made) where the left arm's unfold ends: the pick
     fails with the reason before anything else moves, the arm goes back to rest, nothing is knocked."""
-    import pybullet as p
-    spec = SceneSpec.load(1)
-    spec = dataclasses.replace(spec, objects=tuple(o for o in spec.objects if o.name == "soap2"))
-    with Simulator(seed=3) as sim:
-        sim.load_scene(spec)
-        truth = true_surface_centroids(sim, sim.object_names())
-        cmap = perceived_map(sim, truth["soap2"])
-        block = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.05, 0.05, 0.05], physicsClientId=sim.client)
-        p.createMultiBody(0, block, basePosition=[-0.14, 0.41, 0.95], physicsClientId=sim.client)
+    with _alone("soap2", seed=3) as (sim, target, cmap):
+        _unseen_block(sim, (0.05, 0.05, 0.05), (-0.14, 0.41, 0.95))
         executor = PickPlaceExecutor(sim, planning_budget_s=None)
         try:
-            out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX, cmap)
+            out = executor.execute("soap2", "left", target, LEFT_BOX, cmap)
         finally:
             executor.close()
         assert not out.success and out.failure == "no path", out.message
@@ -581,3 +599,70 @@ def test_an_object_lost_in_the_lift_is_a_grasp_that_did_not_hold():
         states = sim.object_states()
         assert np.hypot(*np.subtract(states["soap2"].position[:2], truth["soap2"][:2])) < 0.1   # on the table
         _arm_home(sim, "left")
+
+
+def test_a_release_is_blocked_where_the_held_object_or_the_opening_fingers_meet_a_wall():
+    """The release check sees the box's walls in the map: an object let down beside a wall, or fingers opening
+    against it, are blocked; the same release in the middle of the box is not."""
+    from pr2_perception.sim.pick_place_executor import PickPlaceExecutor as E
+    wall = np.array([(0.10, y, z) for y in np.arange(-0.2, 0.2, 0.01) for z in np.arange(0.6, 0.8, 0.01)])
+    hang, footprint = 0.08, (0.03, 0.03)               # half across and along the closing direction
+    full = 2 * G.FINGER_TRAVEL
+    # the object's side 2 cm from the wall (fingers closing along the wall: they open away from nothing)
+    assert not E._release_blocked(wall, (0.05, 0.0), math.pi / 2, footprint, full, 0.76, hang, 0.9)
+    # the fingers closing towards the wall open into it (0.094 m from the tool each way), not when they open
+    # only as far as it takes to let go
+    assert E._release_blocked(wall, (0.05, 0.0), 0.0, footprint, full, 0.76, hang, 0.9)
+    thin = (0.03, 0.015)
+    assert E._release_blocked(wall, (0.01, 0.0), 0.0, thin, full, 0.76, hang, 0.9)
+    assert not E._release_blocked(wall, (0.01, 0.0), 0.0, thin, G.opening_for("narrow", 0.03), 0.76, hang, 0.9)
+    # the object itself overlaps the wall
+    assert E._release_blocked(wall, (0.08, 0.0), math.pi / 2, footprint, full, 0.76, hang, 0.9)
+    # above the wall's top everything opens
+    assert not E._release_blocked(wall, (0.05, 0.0), 0.0, footprint, full, 0.90, hang, 0.95)
+    assert not E._release_blocked(wall, (-0.05, 0.0), 0.0, footprint, full, 0.76, hang, 0.9)
+
+
+def test_an_object_that_touches_down_on_something_unknown_goes_to_another_slot():
+    """Something in the box the executor neither saw nor remembers (an item that toppled after it was let go):
+    the biscuit box, lowered into the slot it would take first, touches down on it 12 cm above the box's floor,
+    its middle above the rim there; the arm backs up, another slot is planned, and it ends in the box beside it."""
+    with _alone("biscuits", seed=2) as (sim, target, cmap):
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        first = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX)
+        assert first.support_z == first.box.inner_floor_z            # planned onto the empty box's floor
+        top = first.box.inner_floor_z + 0.12
+        half_z = (top - first.box.floor_z) / 2
+        _unseen_block(sim, (0.05, 0.05, half_z), (*first.box.point_at(*first.slot[:2]), first.box.floor_z + half_z))
+        try:
+            out = executor.execute("biscuits", "right", target, RIGHT_BOX, cmap)
+        finally:
+            executor.close()
+        assert out.success, out.message
+        biscuits = sim.object_states()["biscuits"]
+        assert biscuits.aabb_min[2] < top - 0.03                      # not on the block
+        remembered = executor._placed[(round(RIGHT_BOX[0], 2), round(RIGHT_BOX[1], 2))]
+        assert len(remembered) == 2 and remembered[0][4] > 0.1         # the block, then the biscuits
+        _arm_home(sim, "right")
+
+
+def test_an_object_the_box_has_no_room_for_is_put_back():
+    """A plate the executor does not know of fills the box 12 cm above its floor: every slot tried, the biscuit box
+    touches down on it with its middle above the rim; it is put back where it was picked, the pick fails as
+    "box full" (not a drop), and the arm goes home."""
+    with _alone("biscuits", seed=2) as (sim, target, cmap):
+        start = sim.object_states()["biscuits"].position
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        box = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX).box
+        half_z = (box.inner_floor_z + 0.12 - box.floor_z) / 2
+        _unseen_block(sim, (0.14, 0.28, half_z), (*box.centre, box.floor_z + half_z))
+        try:
+            out = executor.execute("biscuits", "right", target, RIGHT_BOX, cmap)
+        finally:
+            executor.close()
+        assert not out.success and out.failure == "box full" and not out.dropped, out.message
+        assert "put back" in out.message
+        end = sim.object_states()["biscuits"]
+        assert np.hypot(*np.subtract(end.position[:2], start[:2])) < 0.03 and end.aabb_min[2] < 0.63
+        assert out.knocked == []
+        _arm_home(sim, "right")

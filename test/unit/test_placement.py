@@ -95,3 +95,11 @@ def test_drop_slots_prefer_the_reach_first_range_then_turn_the_item():
     x, y, under, turned = drop_slots(placed, *args, turnable=True)[0]
     assert turned and under == 0.0 and 0.025 <= x - 0.04 and x + 0.04 <= 0.145      # turned: in the gap
     assert abs(y) + 0.15 <= 0.135 + 1e-9 or abs(y) <= 1e-9
+
+
+def test_box_frame_is_point_at_inverted():
+    box = DropboxEstimate((0.0, -0.71), 0.3, 0.3, 0.15, 0.805, 0.605, 100)
+    along, across = box.to_box_frame([box.point_at(0.2, -0.05), box.point_at(-0.1, 0.08)])
+    np.testing.assert_allclose(along, [0.2, -0.1], atol=1e-12)
+    np.testing.assert_allclose(across, [-0.05, 0.08], atol=1e-12)
+

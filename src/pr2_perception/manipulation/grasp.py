@@ -334,8 +334,9 @@ def finger_boxes(tool_z, opening):
     return boxes
 
 
-def count_in_fingers(points, centre_xy, tool_z, yaw, opening, margin_m=0.008, sweep_up_m=0.2):
-    """Obstacle points inside the open fingers' volumes at the grasp, swept up by sweep_up_m (the descent)."""
+def count_in_boxes(points, centre_xy, yaw, boxes, margin_m=0.0, sweep_up_m=0.0):
+    """Points inside the boxes (u_range, v_range, z_range) of a frame at centre_xy whose u axis points at `yaw`,
+    summed over the boxes (each grown by margin_m, its top raised by sweep_up_m: what a vertical motion sweeps)."""
     pts = np.asarray(points, dtype=np.float64)
     if len(pts) == 0:
         return 0
@@ -344,11 +345,16 @@ def count_in_fingers(points, centre_xy, tool_z, yaw, opening, margin_m=0.008, sw
     rel = pts[:, :2] - np.asarray(centre_xy)
     u, v, z = rel @ u_axis, rel @ v_axis, pts[:, 2]
     total = 0
-    for (u0, u1), (v0, v1), (z0, z1) in finger_boxes(tool_z, opening):
+    for (u0, u1), (v0, v1), (z0, z1) in boxes:
         inside = ((u >= u0 - margin_m) & (u <= u1 + margin_m) & (v >= v0 - margin_m) & (v <= v1 + margin_m)
                   & (z >= z0 - margin_m) & (z <= z1 + sweep_up_m))
         total += int(inside.sum())
     return total
+
+
+def count_in_fingers(points, centre_xy, tool_z, yaw, opening, margin_m=0.008, sweep_up_m=0.2):
+    """Obstacle points inside the open fingers' volumes at the grasp, swept up by sweep_up_m (the descent)."""
+    return count_in_boxes(points, centre_xy, yaw, finger_boxes(tool_z, opening), margin_m, sweep_up_m)
 
 
 def _axis_plan(estimate: ObjectEstimate, yaw, opening_step_m) -> Optional[GraspPlan]:

@@ -98,11 +98,15 @@ class DropboxEstimate:
         c, s = math.cos(self.long_yaw), math.sin(self.long_yaw)
         return (self.centre[0] + offset_m * c - across_m * s, self.centre[1] + offset_m * s + across_m * c)
 
-    def contains_xy(self, xy, margin_m=0.0):
-        """True where (N,2) points lie inside the box's inner footprint shrunk by margin_m."""
+    def to_box_frame(self, xy):
+        """(along, across) offsets from the centre of (N,2) world points (point_at's inverse)."""
         d = np.asarray(xy, dtype=np.float64).reshape(-1, 2) - self.centre
         u = np.array([math.cos(self.long_yaw), math.sin(self.long_yaw)])
-        along, across = d @ u, d @ np.array([-u[1], u[0]])
+        return d @ u, d @ np.array([-u[1], u[0]])
+
+    def contains_xy(self, xy, margin_m=0.0):
+        """True where (N,2) points lie inside the box's inner footprint shrunk by margin_m."""
+        along, across = self.to_box_frame(xy)
         return ((np.abs(along) <= self.inner_half_long() - margin_m)
                 & (np.abs(across) <= self.inner_half_short() - margin_m))
 

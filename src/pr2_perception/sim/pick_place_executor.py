@@ -15,10 +15,12 @@ pose fails before the arm moves; then unfold the arm out of its rest pose (motio
 object is out of the arm's reach from where the robot stands (the PR2 turns in place on its world joint), approach
 high above the object, open, come down, close, lift, turn back, carry round the shoulder to a free slot of the
 dropbox (placement.drop_slots; for a slot beyond the arm's reach from where the robot stands, the base turns towards
-the box first), lower, open, and go back to rest the way it came. An arm that stops short of where leaving its rest
-pose should bring it (held by something the map does not show) ends the pick there. When the fingers close on nothing,
-the arm comes back up and tries the next grasp (the other axis of the footprint, or the other jaw). Every motion is
-position-motor targets stepped in simulation.
+the box first), lower, feeling for the object to touch down (the fingers' load: what a wrist force sensor reads),
+open, and go back to rest the way it came. Touching down on something the executor does not know is in the box,
+where the object would stand out of it, it backs up and tries another slot (none left: it puts the object back where
+it was picked). An arm that stops short of where leaving its rest pose should bring it (held by something the map
+does not show) ends the pick there. When the fingers close on nothing, the arm comes back up and tries the next grasp
+(the other axis of the footprint, or the other jaw). Every motion is position-motor targets stepped in simulation.
 
 Grasping is by contact and friction: the stepped fingers (grasp.py) close on the object under their motors' force;
 no constraint attaches it. The gripper holds something when its fingers stopped apart with both touching it (what a
@@ -26,7 +28,8 @@ gripper's encoders and finger pads tell).
 
 steps() is a generator: it yields the simulated seconds of each control step, or a PlanCall (a piece of planning
 that must not run on the simulator's thread: run it anywhere and send its result back); it returns the outcome.
-Keep one executor per simulator: it remembers where it dropped earlier items (the camera cannot see into the boxes).
+Keep one executor per simulator: it remembers where it dropped earlier items (the camera cannot see into the boxes),
+and what the held objects touched down on there.
 
 A pick is planned in the frame of the robot standing at its home yaw (the heading it starts from and comes back to;
 0 unless the request says otherwise: the challenge world picks facing either side): every perceived input is turned
@@ -39,7 +42,7 @@ import logging
 import math
 import time
 from collections import defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -63,6 +66,7 @@ MAX_HIGH_RELEASE_PLANS = 6       # and at most this many such plans are made bef
 CARRY_CLEARANCE_M = 0.03         # the held object's bottom at least this far above the rim while carried in
 CARRY_HIT_TOLERANCE = 15       # perceived points a carry route may sweep (stray noise cells) and still count as free
 MAP_HIT_TOLERANCE = 2          # collision-map points (2 cm cells, noise filtered) a held object may sweep
+RELEASE_MARGIN_M = 0.005        # the held object and the opened fingers this far clear of the map at a release
 CARRY_HEIGHTS = (0.95, 0.92, 0.89, 0.86, 0.83)
 # Base turns tried when the pick is out of the arm's reach from where the robot stands (smallest first). Up to
 # 1.0 rad: further, the other arm (tucked) would sweep the main table's front edge if the turn went wrong.
@@ -85,6 +89,11 @@ IDLE_ARM_VOXEL_GIVE_M = 0.01     # how far the tucked arm may go into the map's 
 # inside the wall's voxels: the torso lifts this much more when that keeps an item from being let go high.
 RELEASE_TORSO_EXTRA_M = 0.05
 HOLD_MIN_OPENING_M = 0.003       # fingers closed further than this hold nothing
+RELEASED_GAP_M = 0.008           # fingers opened this much wider than they held the object have let it go
+TOUCH_LOAD_N = 1.0               # the fingers pushed up this hard: the held object rests on something
+MAX_RELEASE_SLOTS = 3            # slots tried in a box where the object touches down on the unexpected
+REPLAN_BUDGET_S = 2.0            # planning wall time another slot may take, whatever the pick has spent
+TOUCH_SLACK_M = 0.02             # touching down this much higher than planned (over the release gap) is unexpected
 BLOCKED_RAD = 0.15               # an arm this far from where a motion should have brought it was held up
 DEFAULT_PLANNING_BUDGET_S = 6.0
 
@@ -167,6 +176,9 @@ class _Plan:
     torso: float = 0.0                     # torso lift for the carry (0: down)
     carry_yaw: float = 0.0                 # base yaw (relative to home) the carry and the release are made at
     transit: int = 0                       # approach[:transit]: the planned path from ready to over the object
+    box: object = None                     # placement.DropboxEstimate the release is planned in
+    release_yaw: float = 0.0               # the fingers' closing yaw at the release (base at carry_yaw)
+    support_z: float = 0.0                 # top of what the held object should come to rest on
 
 
 class PickPlaceExecutor:
@@ -290,9 +302,14 @@ class PickPlaceExecutor:
 
     def _timed(self, out, fn, *args):
         """Run a planning function with the budget's deadline; returns its result, or the _Abort it raised."""
+        return self._timed_at_least(out, 0.0, fn, *args)
+
+    def _timed_at_least(self, out, at_least_s, fn, *args):
+        """_timed, with at least at_least_s of planning time left for it whatever the pick has spent (a plan the
+        arm holding an object over a box needs now)."""
         t0 = time.monotonic()
         budget = self.planning_budget_s
-        remaining = None if budget is None else budget - out.planning_wall_s
+        remaining = None if budget is None else max(budget - out.planning_wall_s, at_least_s)
         self.planner.deadline = None if remaining is None else t0 + max(remaining, 0.0)
         try:
             return fn(*args)
@@ -505,12 +522,13 @@ class PickPlaceExecutor:
                     lift, q_above, above = lift + drawn[1:], drawn[-1], self.planner.tool_positions(arm,
                                                                                                    [drawn[-1]])[0]
             carry = self._plan_carry(arm, q_above, above, plan.yaw + flip, yaw, box, hang, length,
-                                     perceived.estimate.height, unfold, _footprint(perceived.estimate, plan))
+                                     perceived.estimate.height, unfold, _footprint(perceived.estimate, plan),
+                                     G.opening_for(plan.mode, plan.expected_width))
             if carry is None:
                 continue
-            over_box, lower, slot, torso, home, carry_yaw = carry
+            over_box, lower, slot, torso, home, carry_yaw, release_yaw, support_z = carry
             return _Plan(plan, yaw, unfold, approach + down[1:], [down[-1]] + final[1:], lift, over_box, lower, home,
-                         slot, _box_key(box), torso, carry_yaw, len(approach))
+                         slot, _box_key(box), torso, carry_yaw, len(approach), box, release_yaw, support_z)
         return None
 
     def _draw_in(self, arm, q_above, above, yaw, hang, length, radius_m=DRAW_IN_RADIUS_M):
@@ -597,10 +615,12 @@ class PickPlaceExecutor:
             shapes.append((xy, float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))))
         return shapes
 
-    def _plan_carry(self, arm, q_start, above, yaw, pick_yaw, box, hang, length, height, unfold, footprint, budget=8):
+    def _plan_carry(self, arm, q_start, above, yaw, pick_yaw, box, hang, length, height, unfold, footprint, opening,
+                    budget=8):
         """From above the object (the arm at q_start, the tool at `above` with the gripper at `yaw`, the base turned
         to pick_yaw, torso down) to a free slot of the dropbox and down into it, and back to the ready pose:
-        (carry, lower, slot, torso lift, home, carry yaw), or None. footprint: the held object's (half along, half
+        (carry, lower, slot, torso lift, home, carry yaw, the fingers' yaw there, the top of what is under the
+        slot), or None. footprint: the held object's (half along, half
         across) the box when the fingers close across it; slot: what it leaves in the box (along, across, half
         along, half across, height: placement.drop_slots).
 
@@ -611,8 +631,9 @@ class PickPlaceExecutor:
         by the height the held object must be carried at to pass over everything the map shows along them (and the
         rim) with CARRY_CLEARANCE_M to spare, then by length: straight up to that height, then round at it, the
         torso lifted when that is out of the arm's comfortable reach. The object goes down into the box to just
-        above what is under it (a short drop cannot bounce out), or, when the arm would meet a wall there, less
-        far; it is let go from more than MAX_FALL_M above what is under it only when no slot lets it down further."""
+        above what is under it (a short drop cannot bounce out), or, when the arm, the held object or the fingers
+        opening (to `opening`) would meet a wall there, less far; it is let go from more than MAX_FALL_M above what
+        is under it only when no slot lets it down further."""
         key = _box_key(box)
         across_box = G.wrap_half_turn(box.long_yaw + math.pi / 2)   # fingers closing across the box
         along_box = G.wrap_half_turn(box.long_yaw)
@@ -625,6 +646,8 @@ class PickPlaceExecutor:
         # best six were all out of reach), then the best within SLOT_RANGE (no turn)
         near = [s for s in ranked if SLOT_RANGE[0] - 1e-9 <= s[0] <= SLOT_RANGE[1] + 1e-9]
         slots = list(dict.fromkeys(ranked[:6] + [s for s in ranked if s[1] == 0.0][:6] + near[:6]))
+        pts = self._map_points
+        near_box = pts[np.hypot(pts[:, 0] - box.centre[0], pts[:, 1] - box.centre[1]) < box.half_long + 0.2]
         options, turn_ok = [], {}
         for rank, (offset, side, under_top, turned) in enumerate(slots):
             drop = box.point_at(offset, side)
@@ -708,6 +731,10 @@ class PickPlaceExecutor:
                         continue
                     lowered, fall = None, None
                     for release_z in releases:
+                        if self._release_blocked(near_box, drop, drop_yaw, footprint, opening, release_z, hang,
+                                                 carry_z):
+                            self._why["held object or fingers meet the box"] += 1
+                            continue
                         down = self.planner.ik_chain(arm, chain[-1], [(w, poses[-1][1]) for w in interpolate_poses(
                             over, (over[0], over[1], release_z), 0.03)], seed_is_on_path=True)
                         if down is not None and self.planner.path_clear(arm, down, self.world.obstacles,
@@ -716,6 +743,9 @@ class PickPlaceExecutor:
                             break
                     if lowered is None:                  # let go where the carry ended, over the rim
                         self._why["lowering"] += 1
+                        if self._release_blocked(near_box, drop, drop_yaw, footprint, opening, carry_z, hang,
+                                                 carry_z):
+                            continue
                         lowered, fall = [chain[-1]], carry_z - hang - (box.inner_floor_z + under_top)
                     home = self.planner.plan_path(arm, lowered[0], list(unfold.ready), self.world.obstacles,
                                                   max_iterations=300)
@@ -728,7 +758,8 @@ class PickPlaceExecutor:
                     # what it leaves in the box: its footprint there (either way round when let go at the
                     # gripper's own yaw) and the top of it (on whatever was under it)
                     sides = footprint[::-1] if turned else footprint if drop_yaw != grip_yaw else (max(footprint),) * 2
-                    plan = chain, lowered, (offset, side, *sides, under_top + height), torso, home, carry_yaw
+                    plan = (chain, lowered, (offset, side, *sides, under_top + height), torso, home, carry_yaw,
+                            drop_yaw, box.inner_floor_z + under_top)
                     self.log.debug("carry plan: slot (%.2f, %.2f)%s, base at %.2f rad, let go %.2f m above what is "
                                    "under it", offset, side, " turned" if turned else "", carry_yaw, fall)
                     if fall <= MAX_FALL_M:
@@ -746,6 +777,18 @@ class PickPlaceExecutor:
                         return best_high[2]      # planning time: each costs a carry, a lowering and a way home
                     break
         return None if best_high is None else best_high[2]
+
+    @staticmethod
+    def _release_blocked(points, drop_xy, drop_yaw, footprint, opening, release_z, hang, carry_z):
+        """True when the held object going straight down from carry_z to a release at tool height release_z, or
+        the fingers opening there, would meet the collision map (the box's walls; the arm is checked apart): let
+        down beside a wall, a biscuit box had caught the rim and was let go on it, outside the box (layouts_bench
+        layout 3). footprint: the held object's (half across, half along) its fingers' closing direction;
+        opening: the fingers' at the release."""
+        half_v, half_u = footprint
+        boxes = [((-half_u, half_u), (-half_v, half_v), (release_z - hang, carry_z))]
+        boxes += G.finger_boxes(release_z, opening)
+        return G.count_in_boxes(points, drop_xy, drop_yaw, boxes, margin_m=RELEASE_MARGIN_M) > MAP_HIT_TOLERANCE
 
     def _joint_carry(self, arm, q_start, q_over, hang, radius, max_tilt_rad=0.5, step_rad=0.05):
         """A joint path from q_start to q_over (straight, else RRT round the map's obstacles) along which the
@@ -867,12 +910,20 @@ class PickPlaceExecutor:
             out.dropped = True
             raise _Abort(f"dropped the object while carrying it ({lost})", "dropped")
         t = self.sim.sim_time_s
-        yield from self._follow(arm, plan.lower, self.release_speed)
-        up = plan.lower[::-1]
+        plan, up = yield from self._lower_feeling(out, arm, plan, perceived)
         k = 0
+        # open no wider than it takes to let go (CLEARANCE_M each side), as planned (_release_blocked): fully open,
+        # the fingers reach 9.4 cm from the tool, into a course box's end wall from a slot at its end
+        held = self.robot.gripper_opening(arm)
+        release = min(2 * G.FINGER_TRAVEL, held + 2 * G.CLEARANCE_M)
         while True:
-            opened = yield from self.mover.gripper(arm, G.FINGER_TRAVEL * 2, max_s=0.6)
-            if opened >= 0.9 * G.FINGER_TRAVEL * 2 or k >= len(up) - 1:
+            opened = yield from self.mover.gripper(arm, release, max_s=0.6)
+            # let go once the fingers have opened past the object's sides and do not both touch something: counting
+            # only the full opening asked for as let go had closed them on it again, and let it go higher up, from
+            # where a biscuit box fell out (layouts_bench --course-fixtures layout 17: the fingers stopped 0.065 m
+            # apart)
+            free = opened >= held + RELEASED_GAP_M and not self._holding(arm, opened)
+            if opened >= release - 0.004 or free or k >= len(up) - 1:
                 break
             # a finger met something (an item already in the box, the object turned in the grip): close again,
             # a little higher, and open again
@@ -893,6 +944,95 @@ class PickPlaceExecutor:
             yield from self.mover.lift_torso(0.0)
         yield from self._fold(arm, plan.unfold)
         out.phases["home"] = self.sim.sim_time_s - t
+
+    def _lower_feeling(self, out, arm, plan, perceived):
+        """Lower the held object into the box along plan.lower, feeling for it to touch down (_touch_monitor).
+        Touching down well above what the plan expected it to rest on, standing out of the box there, means the
+        box holds something the executor's memory of it does not (an item that toppled after it was let go: in
+        layouts_bench layout 26 a snack box came down on a book lying where it had stood, and fell out): that is
+        remembered, the arm goes back up and another slot is planned (up to MAX_RELEASE_SLOTS in all); when none
+        lets it down, the object is put back where it was picked (_put_back) and the pick fails. Otherwise the
+        object is let go where it touched. Returns (the plan released by, the way back up from where the arm
+        is)."""
+        height = perceived.estimate.height
+        hang = plan.grasp.position[2] - perceived.table_z
+        carried = [(plan.carry, plan.torso, plan.carry_yaw)]
+        while True:
+            touched = yield from self._follow(arm, plan.lower, self.release_speed, monitor=self._touch_monitor(arm))
+            here = self.robot.arm_joint_values(arm)
+            k = int(np.argmin([np.max(np.abs(np.subtract(q, here))) for q in plan.lower]))
+            up = [here] + plan.lower[:k + 1][::-1]
+            if not touched:
+                return plan, up
+            bottom = self.robot.tool_pose(arm).position[2] - hang
+            if bottom <= plan.support_z + RELEASE_GAP_M + TOUCH_SLACK_M or bottom + 0.5 * height <= plan.box.rim_z:
+                self.log.info("%s arm: the object touched down %.2f m above the box's floor; letting go there", arm,
+                              bottom - plan.box.inner_floor_z)
+                return replace(plan, slot=plan.slot[:4] + (bottom - plan.box.inner_floor_z + height,)), up
+            self.log.info("%s arm: the object touched something %.2f m above the box's floor, where it should have "
+                          "come to rest %.2f m above it", arm, bottom - plan.box.inner_floor_z,
+                          plan.support_z - plan.box.inner_floor_z)
+            self._placed[plan.box_key].append(plan.slot[:4] + (bottom - plan.box.inner_floor_z,))
+            yield from self._follow(arm, up, self.release_speed)
+            new = None
+            if len(carried) < MAX_RELEASE_SLOTS:
+                new = yield PlanCall(self._timed_at_least, out, REPLAN_BUDGET_S, self._plan_release_again, arm,
+                                     plan, perceived, self._planning_state())
+            if isinstance(new, _Abort) or new is None:
+                yield from self._put_back(out, arm, carried, plan)
+                raise _Abort(f"no slot of the box lets {out.object_name} down without it standing out of the box on "
+                             f"what is there ({len(carried)} tried): put back where it was picked", "box full")
+            lost = None
+            if abs(new.carry_yaw - plan.carry_yaw) > 1e-6:
+                lost = yield from self._turn_holding(arm, self._home_yaw + new.carry_yaw)
+            if not lost and abs(new.torso - self.robot.torso_height()) > 0.003:
+                lost = yield from self._torso_holding(arm, new.torso)
+            if not lost:
+                lost = yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + new.carry[1:],
+                                               self.carry_speed, monitor=self._grip_monitor(arm))
+            if lost:
+                out.dropped = True
+                raise _Abort(f"dropped the object while carrying it to another slot ({lost})", "dropped")
+            plan = new
+            carried.append((plan.carry, plan.torso, plan.carry_yaw))
+
+    def _put_back(self, out, arm, carried, plan):
+        """From over the box back the way the object came (each carry in `carried` reversed, the torso and the
+        base as they were before it), down to where it was grasped, open and up: a pick whose object the box has
+        no room for leaves it on the table rather than dropping it."""
+        self.log.info("%s arm: putting %s back where it was picked", arm, out.object_name)
+        for k in range(len(carried) - 1, -1, -1):
+            path, _, _ = carried[k]
+            torso, yaw = carried[k - 1][1:] if k else (0.0, plan.base_yaw)
+            lost = yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + path[::-1][1:],
+                                           self.carry_speed, monitor=self._grip_monitor(arm))
+            if not lost and abs(self.robot.torso_height() - torso) > 0.003:
+                lost = yield from self._torso_holding(arm, torso)
+            if not lost and abs(self.robot.world_yaw() - (self._home_yaw + yaw)) > 0.005:
+                lost = yield from self._turn_holding(arm, self._home_yaw + yaw)
+            if lost:
+                out.dropped = True
+                raise _Abort(f"dropped the object while putting it back ({lost})", "dropped")
+        yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + plan.lift[::-1][1:], self.lift_speed)
+        yield from self.mover.gripper(arm, plan.grasp.opening, max_s=0.5)
+        yield from self._follow(arm, plan.lift, self.lift_speed, free=True)
+
+    def _plan_release_again(self, arm, plan, perceived, state):
+        """A carry from where the arm holds the object over the box (state) to another slot, as _plan_carry
+        plans the first: the plan with it, or None."""
+        self.world.sync(state)
+        q = [state[n] for n in self.robot.arm_joint_names(arm)]
+        with self.planner.at_yaw(plan.carry_yaw), self.planner.at_torso(0.0):
+            above = self.planner.tool_positions(arm, [q])[0]
+        carry = self._plan_carry(arm, q, above, plan.release_yaw, plan.carry_yaw, plan.box,
+                                 plan.grasp.position[2] - perceived.table_z, max(perceived.estimate.length, 0.03),
+                                 perceived.estimate.height, plan.unfold, _footprint(perceived.estimate, plan.grasp),
+                                 G.opening_for(plan.grasp.mode, plan.grasp.expected_width))
+        if carry is None:
+            return None
+        carry_path, lower, slot, torso, home, carry_yaw, release_yaw, support_z = carry
+        return replace(plan, carry=carry_path, lower=lower, slot=slot, torso=torso, home=home, carry_yaw=carry_yaw,
+                       release_yaw=release_yaw, support_z=support_z)
 
     def _torso_holding(self, arm, height_m):
         self.robot.command_torso(height_m)
@@ -987,16 +1127,33 @@ class PickPlaceExecutor:
         return True
 
     # --- the gripper's senses --------------------------------------------------------------------------------------
-    def _finger_bodies(self, arm, finger):
+    def _finger_contacts(self, arm, finger):
+        """The finger's contact points with anything but the robot (pybullet's tuples)."""
         link = self.robot.links[f"{arm}_gripper_{finger}_finger_link"]
-        return {c[2] for c in p.getContactPoints(bodyA=self.robot.body, linkIndexA=link,
-                                                 physicsClientId=self.sim.client) if c[2] != self.robot.body}
+        return [c for c in p.getContactPoints(bodyA=self.robot.body, linkIndexA=link, physicsClientId=self.sim.client)
+                if c[2] != self.robot.body]
+
+    def _finger_bodies(self, arm, finger):
+        return {c[2] for c in self._finger_contacts(arm, finger)}
 
     def _holding(self, arm, opening=None):
         """The fingers stopped apart and both touch something (encoders and finger pads; no body identity)."""
         opening = self.robot.gripper_opening(arm) if opening is None else opening
         return opening >= HOLD_MIN_OPENING_M and bool(self._finger_bodies(arm, "l")) \
             and bool(self._finger_bodies(arm, "r"))
+
+    def _finger_load(self, arm):
+        """The vertical force (N, up > 0) on the fingers from what they touch: what a force sensor at the wrist
+        reads of a held object, less the gripper. Holding, its weight pulls them down (-1 to -3 N for the course's
+        objects); resting on something, it pushes them up (tens of N)."""
+        # each contact's normal force along its normal, then its two friction forces along theirs
+        return float(sum(c[9] * c[7][2] + c[10] * c[11][2] + c[12] * c[13][2]
+                         for finger in ("l", "r") for c in self._finger_contacts(arm, finger)))
+
+    def _touch_monitor(self, arm):
+        def touched():
+            return "touched down" if self._finger_load(arm) > TOUCH_LOAD_N else None
+        return touched
 
     def _grip_monitor(self, arm):
         def lost():
