@@ -949,7 +949,7 @@ class PickPlaceExecutor:
         """Lower the held object into the box along plan.lower, feeling for it to touch down (_touch_monitor).
         Touching down well above what the plan expected it to rest on, standing out of the box there, means the
         box holds something the executor's memory of it does not (an item that toppled after it was let go: in
-        layouts_bench layout 26 a snack box came down on a book lying where it had stood, and fell out): that is
+        layouts_bench layout 26 a snack box came down on a book fallen over into its slot, and fell out): that is
         remembered, the arm goes back up and another slot is planned (up to MAX_RELEASE_SLOTS in all); when none
         lets it down, the object is put back where it was picked (_put_back) and the pick fails. Otherwise the
         object is let go where it touched. Returns (the plan released by, the way back up from where the arm
