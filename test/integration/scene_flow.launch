@@ -13,6 +13,8 @@
     <arg name="model" value="$(arg model)"/>
     <arg name="output_dir" value="$(arg output_dir)"/>
     <arg name="rate" value="4.0"/>
+    <!-- tests do not time the planner: a loaded machine plans slower than the 6 s a user gets -->
+    <arg name="planning_budget_s" value="120.0"/>
     <arg name="execute" value="$(arg execute)"/>
     <arg name="report_dir" value="$(arg output_dir)" if="$(arg execute)"/>
   </include>

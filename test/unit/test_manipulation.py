@@ -190,7 +190,7 @@ def test_success_check_in_the_simulator():
         assert not in_dropbox(soap2.aabb_min, soap2.aabb_max, right.aabb_min, right.aabb_max)
         assert not in_dropbox(soap.aabb_min, soap.aabb_max, left.aabb_min, left.aabb_max)
         assert not in_dropbox(soap.aabb_min, soap.aabb_max, right.aabb_min, right.aabb_max)
-        executor = PickPlaceExecutor(sim)
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)     # tests do not time the planner
         try:
             assert executor.dropbox_at(LEFT_BOX)[0] == "dropbox_left"
             assert executor.dropbox_at(RIGHT_BOX)[0] == "dropbox_right"
@@ -266,7 +266,7 @@ def scene1():
     sim = Simulator(seed=0)
     sim.load_scene(1)
     truth = true_surface_centroids(sim, sim.object_names())
-    executor = PickPlaceExecutor(sim)
+    executor = PickPlaceExecutor(sim, planning_budget_s=None)     # tests do not time the planner
     yield sim, truth, executor
     executor.close()
     sim.close()
@@ -331,11 +331,11 @@ def test_nothing_at_the_pick_position_fails_before_moving(scene1, scene1_map):
 
 def test_planning_is_bounded_by_the_budget(scene1, scene1_map):
     sim, truth, executor = scene1
-    executor.planning_budget_s = 1e-4
+    unlimited, executor.planning_budget_s = executor.planning_budget_s, 1e-4
     try:
         out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX, scene1_map)
     finally:
-        executor.planning_budget_s = 6.0
+        executor.planning_budget_s = unlimited
     assert not out.success and out.failure == "planning time" and "budget" in out.message
     assert out.planning_wall_s < 0.5 and not out.grasped
     _arm_home(sim, "left")
@@ -539,7 +539,7 @@ def test_a_pick_from_another_home_heading_is_the_same_pick_turned():
         world_map = np.vstack([cmap.surroundings[:, :3], to_world_frame(result.table, home)[:, :3]] + others)
         c, s = math.cos(home), math.sin(home)
         left_box = (c * LEFT_BOX[0] - s * LEFT_BOX[1], s * LEFT_BOX[0] + c * LEFT_BOX[1], LEFT_BOX[2])
-        executor = PickPlaceExecutor(sim)
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)     # tests do not time the planner
         try:
             out = executor.execute("soap2", "left", tuple(truth["soap2"]), left_box, world_map, home_yaw=home)
         finally:
@@ -573,7 +573,7 @@ def test_an_object_lost_in_the_lift_is_a_grasp_that_did_not_hold():
         sim.load_scene(1)
         truth = true_surface_centroids(sim, sim.object_names())
         cmap = perceived_map(sim, truth["soap2"])
-        executor = PickPlaceExecutor(sim)
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)     # tests do not time the planner
         monitor = executor._grip_monitor
 
         body = sim._body_models["soap2"][0]

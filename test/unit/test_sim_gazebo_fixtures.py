@@ -73,7 +73,7 @@ def test_a_pick_works_with_the_course_fixtures(course_world):
     from test_manipulation import LEFT_BOX, perceived_map
     sim, _ = course_world
     truth = true_surface_centroids(sim, sim.object_names())
-    executor = PickPlaceExecutor(sim)
+    executor = PickPlaceExecutor(sim, planning_budget_s=None)     # tests do not time the planner
     try:
         out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX, perceived_map(sim, truth["soap2"]))
     finally:

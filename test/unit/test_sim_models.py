@@ -3,7 +3,6 @@ as TinyRenderer really renders them."""
 import itertools
 import logging
 import os
-import time
 import warnings
 
 import numpy as np
@@ -227,15 +226,11 @@ def test_dropbox_is_hollow_and_objects_rest_on_the_table(builtin, client):
 
 def test_builtin_generation_is_idempotent_and_uses_the_cache_env(tmp_path, monkeypatch):
     monkeypatch.setenv("PR2_PERCEPTION_CACHE", str(tmp_path))
-    t0 = time.perf_counter()
     first = builtin_library_dir()
-    t_gen = time.perf_counter() - t0
     assert first.startswith(str(tmp_path)) and f"builtin-v{procedural.GENERATOR_VERSION}" in first
     stamp = os.path.getmtime(os.path.join(first, "biscuits", "texture.png"))
-    t0 = time.perf_counter()
     assert builtin_library_dir() == first
-    assert time.perf_counter() - t0 < 0.01 < t_gen
-    assert os.path.getmtime(os.path.join(first, "biscuits", "texture.png")) == stamp
+    assert os.path.getmtime(os.path.join(first, "biscuits", "texture.png")) == stamp    # not generated again
     assert not [n for n in os.listdir(tmp_path) if n.startswith(".")], "no temp folders left behind"
     assert set(procedural.BUILTIN_NAMES) <= set(os.listdir(first))
 
@@ -305,12 +300,10 @@ def test_gazebo_dae_units_up_axis_and_node_transform(tmp_path, cache):
 def test_conversion_is_cached_by_content(tmp_path, cache):
     lib = str(tmp_path / "lib")
     write_gazebo_model(lib, "quadbox", texture_ref="default")
-    t0 = time.perf_counter()
     first = ModelLibrary([lib], cache_dir=cache).info("quadbox")
-    t_first = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    stamp = os.path.getmtime(first.visual_mesh)
     again = ModelLibrary([lib], cache_dir=cache).info("quadbox")
-    assert again.visual_mesh == first.visual_mesh and time.perf_counter() - t0 < max(t_first, 0.05)
+    assert again.visual_mesh == first.visual_mesh and os.path.getmtime(again.visual_mesh) == stamp  # cached
     # a changed texture gives a new cache folder: pybullet caches files by path, so old paths must not change
     Image.new("RGB", (4, 4), (0, 255, 0)).save(os.path.join(lib, "quadbox", "materials", "textures", "quad.png"))
     changed = ModelLibrary([lib], cache_dir=cache).info("quadbox")
