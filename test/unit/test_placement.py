@@ -97,30 +97,6 @@ def test_drop_slots_prefer_the_reach_first_range_then_turn_the_item():
     assert abs(y) + 0.15 <= 0.135 + 1e-9 or abs(y) <= 1e-9
 
 
-def test_drop_slots_leave_room_for_the_open_gripper_beside_a_taller_item():
-    # a small item (2 cm half footprint) and a tall book (0.2 m) at the far end: on its own footprint the small item
-    # may go right beside the book, turned; with the gripper (8.5 cm half along its closing direction, 2.5 cm across,
-    # its lowest part 5 cm above the item's bottom) the book stays out of the gripper's outline
-    whole = (-0.285, 0.285)
-    book = (0.2, 0.0, 0.05, 0.05, 0.2)
-    args = ([book], 0.02, 0.02, whole, 0.285, 0.135)
-    gripper = (0.085, 0.025, 0.05)
-
-    def gripper_overlap(slot):
-        along, across, _, turned = slot
-        g_along, g_across = (gripper[0], gripper[1]) if turned else (gripper[1], gripper[0])
-        return (min(along + g_along, 0.25) - max(along - g_along, 0.15) > 0 and
-                min(across + g_across, 0.05) - max(across - g_across, -0.05) > 0)
-
-    assert any(gripper_overlap(s) for s in drop_slots(*args, turnable=True, reach_first=SLOT_RANGE)[:4])
-    slots = drop_slots(*args, turnable=True, reach_first=SLOT_RANGE, gripper=gripper)
-    assert not any(gripper_overlap(s) for s in slots[:10])
-    # an earlier item lower than the gripper's lowest part does not count
-    low = ([(0.2, 0.0, 0.05, 0.05, 0.04)], *args[1:])
-    assert drop_slots(*low, turnable=True, reach_first=SLOT_RANGE, gripper=gripper) == drop_slots(
-        *low, turnable=True, reach_first=SLOT_RANGE)
-
-
 def test_box_frame_is_point_at_inverted():
     box = DropboxEstimate((0.0, -0.71), 0.3, 0.3, 0.15, 0.805, 0.605, 100)
     along, across = box.to_box_frame([box.point_at(0.2, -0.05), box.point_at(-0.1, 0.08)])

@@ -334,12 +334,6 @@ def finger_boxes(tool_z, opening):
     return boxes
 
 
-def gripper_half_extents(opening):
-    """(half along the closing direction, half across it) of the open gripper seen from above: the wide jaws'
-    outer faces, and the palm."""
-    return opening / 2 + FINGER_GAP + WIDE_STEP + JAW_THICKNESS, max(PALM[1], PAD_WIDTH) / 2
-
-
 def count_in_boxes(points, centre_xy, yaw, boxes, margin_m=0.0, sweep_up_m=0.0):
     """Points inside the boxes (u_range, v_range, z_range) of a frame at centre_xy whose u axis points at `yaw`,
     summed over the boxes (each grown by margin_m, its top raised by sweep_up_m: what a vertical motion sweeps)."""

@@ -14,8 +14,7 @@ SLOT_RANGE = (-0.10, 0.22)
 
 
 def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m=0.19,
-               step_m=0.01, clearance_m=0.03, wall_margin_m=0.02, min_apart_m=0.0, turnable=False, reach_first=None,
-               gripper=None):
+               step_m=0.01, clearance_m=0.03, wall_margin_m=0.02, min_apart_m=0.0, turnable=False, reach_first=None):
     """Where to release the next item in a dropbox, best first: (along, across) offsets from the box's centre (along
     its long side and across it) for an item whose footprint there is half_along x half_across, given the items
     already dropped [(along, across, half along, half across, height)].
@@ -29,18 +28,13 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
     Across, a footprint keeps wall_margin_m more from the walls than half_interior_across
     says (a box estimated from its points comes out ~2 cm wider than it is). turnable: the item may also go in a
     quarter turn round (its footprint half_across x half_along). min_apart_m > 0 keeps only offsets that far from
-    every better one the same way round (distinct places to try). gripper: (half along its closing direction,
-    half across it, how far its lowest part stays above the item's bottom): the open gripper comes down round a
-    small item, and an earlier item taller than that under the gripper's outline costs ten times its overlap
-    (a glue bottle's slot beside a book let the fingers down no lower than 0.2 m over the floor, and the glue let
-    go from there fell out: pick_place_bench scene 2). The fingers close across the box, or along it turned.
-    Returns [(along, across, top of what is under it, above the box's floor, turned a quarter turn)]."""
-    across_box = None if gripper is None else (gripper[1], gripper[0], gripper[2])
+    every better one the same way round (distinct places to try). Returns [(along, across, top of what is under it,
+    above the box's floor, turned a quarter turn)]."""
     grids = [_slot_grid(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m,
-                        step_m, clearance_m, wall_margin_m, across_box)]
+                        step_m, clearance_m, wall_margin_m)]
     if turnable:
         grids.append(_slot_grid(placed, half_across, half_along, slot_range, half_interior, half_interior_across,
-                                depth_m, step_m, clearance_m, wall_margin_m, gripper))
+                                depth_m, step_m, clearance_m, wall_margin_m))
     x, y, cost, under = (np.concatenate([g[k] for g in grids]) for k in range(4))
     turned = np.concatenate([np.full(len(g[0]), k == 1) for k, g in enumerate(grids)])
     far = np.zeros(len(x)) if reach_first is None else ((x < reach_first[0] - 1e-9) | (x > reach_first[1] + 1e-9))
@@ -55,9 +49,8 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
 
 
 def _slot_grid(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m, step_m,
-               clearance_m, wall_margin_m, gripper=None):
-    """drop_slots' candidate offsets for one footprint: along, across, cost, top of what is under each. gripper:
-    its (half along the box, half across it, lowest part above the item's bottom)."""
+               clearance_m, wall_margin_m):
+    """drop_slots' candidate offsets for one footprint: along, across, cost, top of what is under each."""
     lo = max(slot_range[0], -half_interior + half_along)
     hi = min(slot_range[1], half_interior - half_along)
     if lo > hi:                                   # longer than the box allows: its middle
@@ -73,10 +66,6 @@ def _slot_grid(placed, half_along, half_across, slot_range, half_interior, half_
         across = np.minimum(y + half_across, side + half_side) - np.maximum(y - half_across, side - half_side)
         near = np.clip(along + clearance_m, 0.0, None) * np.clip(across + clearance_m, 0.0, None)
         cost += near * (height + (10.0 if height > depth_m - 0.02 else 0.0))
-        if gripper is not None and height > gripper[2]:
-            g_along = np.minimum(x + gripper[0], offset + half) - np.maximum(x - gripper[0], offset - half)
-            g_across = np.minimum(y + gripper[1], side + half_side) - np.maximum(y - gripper[1], side - half_side)
-            cost += 10.0 * np.clip(g_along, 0.0, None) * np.clip(g_across, 0.0, None) * height
         under = np.where((along > 0) & (across > 0), np.maximum(under, height), under)
     return x, y, cost, under
 

@@ -640,10 +640,8 @@ class PickPlaceExecutor:
         turn = math.copysign(CARRY_TURN_RAD, box.centre[1])
         radius = 0.5 * length
         half_along, half_across = footprint
-        gripper = (*G.gripper_half_extents(opening), hang - (G.WIDE[1] - G.TOOL_X))
         ranked = drop_slots(self._placed[key], half_along, half_across, (-1.0, 1.0), box.inner_half_long(),
-                            box.inner_half_short(), min_apart_m=0.03, turnable=True, reach_first=SLOT_RANGE,
-                            gripper=gripper)
+                            box.inner_half_short(), min_apart_m=0.03, turnable=True, reach_first=SLOT_RANGE)
         # the best six, then the best on the centre line (the easiest reach: in the challenge world's boxes the
         # best six were all out of reach), then the best within SLOT_RANGE (no turn)
         near = [s for s in ranked if SLOT_RANGE[0] - 1e-9 <= s[0] <= SLOT_RANGE[1] + 1e-9]
