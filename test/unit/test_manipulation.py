@@ -337,7 +337,7 @@ def test_planning_is_bounded_by_the_budget(scene1, scene1_map):
     finally:
         executor.planning_budget_s = unlimited
     assert not out.success and out.failure == "planning time" and "budget" in out.message
-    assert out.planning_wall_s < 0.5 and not out.grasped
+    assert out.rejections == {} and not out.grasped          # stopped at the first deadline check, before any candidate
     _arm_home(sim, "left")
 
 
