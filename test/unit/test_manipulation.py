@@ -431,6 +431,32 @@ def test_a_pick_beyond_the_arm_turns_the_base():
     assert out.base_yaw < 0 and out.knocked == []
 
 
+def test_a_tall_object_is_turned_back_over_its_neighbours_with_the_torso_up():
+    """A snack box at the far right corner for the left arm, picked with the base turned right, a book standing on
+    the arc the held box sweeps as the base turns back: at any height the arm reaches the snack box (hanging
+    0.25 m) would sweep the book's top, so the torso rises first and the base turns with it up; the book stays
+    where it stood and the snack box ends in the left box."""
+    spec = dataclasses.replace(SceneSpec.load(1), objects=(
+        Placement(name="snacks", model="snacks", position=(0.72, -0.30, 0.61), yaw=0.3),
+        Placement(name="book", model="book", position=(0.76, -0.02, 0.61), yaw=0.0)))
+    with Simulator(seed=1) as sim:
+        sim.load_scene(spec)
+        truth = true_surface_centroids(sim, sim.object_names())
+        cmap = perceived_map(sim, truth["snacks"])
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        try:
+            plan = _first_plan(executor, sim, cmap, tuple(truth["snacks"]), "left", LEFT_BOX)
+            assert plan.base_yaw < 0 and plan.torso_first and plan.torso >= 0.1
+            out = executor.execute("snacks", "left", tuple(truth["snacks"]), LEFT_BOX, cmap)
+        finally:
+            executor.close()
+        assert out.success, out.message
+        assert out.knocked == [] and out.base_yaw < 0
+        states = sim.object_states()
+        assert np.hypot(*np.subtract(states["book"].position[:2], (0.76, -0.02))) < 0.01
+        _arm_home(sim, "left")
+
+
 def test_a_slot_beyond_the_reach_from_where_the_robot_stands_is_reached_turned():
     """The part of the left box the arm reaches with the base at yaw 0 (placement.SLOT_RANGE) already holds items
     (as the executor remembers them): soap2 goes into the free end beyond it, carried with the base turned left,

@@ -15,12 +15,13 @@ pose fails before the arm moves; then unfold the arm out of its rest pose (motio
 object is out of the arm's reach from where the robot stands (the PR2 turns in place on its world joint), approach
 high above the object, open, come down, close, lift, turn back, carry round the shoulder to a free slot of the
 dropbox (placement.drop_slots; for a slot beyond the arm's reach from where the robot stands, the base turns towards
-the box first), lower, feeling for the object to touch down (the fingers' load: what a wrist force sensor reads),
-open, and go back to rest the way it came. Touching down on something the executor does not know is in the box,
-where the object would stand out of it, it backs up and tries another slot (none left: it puts the object back where
-it was picked). An arm that stops short of where leaving its rest pose should bring it (held by something the map
-does not show) ends the pick there. When the fingers close on nothing, the arm comes back up and tries the next grasp
-(the other axis of the footprint, or the other jaw). Every motion is position-motor targets stepped in simulation.
+the box first; a held object that would sweep its neighbours as the base turns goes up with the torso first), lower,
+feeling for the object to touch down (the fingers' load: what a wrist force sensor reads), open, and go back to rest
+the way it came. Touching down on something the executor does not know is in the box, where the object would stand
+out of it, it backs up and tries another slot (none left: it puts the object back where it was picked). An arm that
+stops short of where leaving its rest pose should bring it (held by something the map does not show) ends the pick
+there. When the fingers close on nothing, the arm comes back up and tries the next grasp (the other axis of the
+footprint, or the other jaw). Every motion is position-motor targets stepped in simulation.
 
 Grasping is by contact and friction: the stepped fingers (grasp.py) close on the object under their motors' force;
 no constraint attaches it. The gripper holds something when its fingers stopped apart with both touching it (what a
@@ -74,6 +75,9 @@ BASE_YAWS = (0.0, 0.35, 0.7, 1.0)
 # The base turn (towards the box) a carry is made at when its slot is beyond placement.SLOT_RANGE: turned 0.35 rad,
 # the gripper pointing down reaches the whole of a course box at y +-0.71, 0.88-0.95 m high (IK over a grid of slots).
 CARRY_TURN_RAD = 0.35
+# Torso lifts a turn holding the object may be made at, the torso rising first (the held object rising straight up
+# from where it was lifted to): a snack box 0.95 m up hangs 0.25 m, into its neighbours' tops.
+TURN_TORSO_LIFTS = (0.1, 0.15, 0.2)
 MAX_GRASP_ATTEMPTS = 3
 DRAW_IN_RADIUS_M = 0.55          # a turned pick draws the object in to this far from the robot's axis first
 DESCENT_CHECKED_LINKS = ("shoulder_lift_link", "upper_arm_link", "elbow_flex_link", "forearm_link",
@@ -179,6 +183,7 @@ class _Plan:
     box: object = None                     # placement.DropboxEstimate the release is planned in
     release_yaw: float = 0.0               # the fingers' closing yaw at the release (base at carry_yaw)
     support_z: float = 0.0                 # top of what the held object should come to rest on
+    torso_first: bool = False              # the torso rises before the base turns to carry_yaw (_turn_lift)
 
 
 class PickPlaceExecutor:
@@ -526,9 +531,10 @@ class PickPlaceExecutor:
                                      G.opening_for(plan.mode, plan.expected_width))
             if carry is None:
                 continue
-            over_box, lower, slot, torso, home, carry_yaw, release_yaw, support_z = carry
+            over_box, lower, slot, torso, home, carry_yaw, release_yaw, support_z, torso_first = carry
             return _Plan(plan, yaw, unfold, approach + down[1:], [down[-1]] + final[1:], lift, over_box, lower, home,
-                         slot, _box_key(box), torso, carry_yaw, len(approach), box, release_yaw, support_z)
+                         slot, _box_key(box), torso, carry_yaw, len(approach), box, release_yaw, support_z,
+                         torso_first)
         return None
 
     def _draw_in(self, arm, q_above, above, yaw, hang, length, radius_m=DRAW_IN_RADIUS_M):
@@ -568,21 +574,45 @@ class PickPlaceExecutor:
         table's front edge 2.3 cm from it at a 0.2 m lift (the simulator's geometry), a gap the edge's voxels
         (2 cm cells round points with 1 cm of noise, grown 0.5 cm, extended 2 cm down) fill: every torso lift
         over 0.13 m was refused for it (layouts_bench layouts 0 and 13), so tall objects could not be carried."""
+        heights = np.linspace(0.0, height_m, max(2, int(math.ceil(height_m / step_m)) + 1))
+        return self._robot_clear(arm, q, [yaw], heights, margin_m=0.0)
+
+    def _robot_clear(self, arm, q, yaws, heights, margin_m):
+        """The whole robot (the arm at q) clear of the map by margin_m at every base yaw and torso height given,
+        the other arm, tucked, let into the voxels by IDLE_ARM_VOXEL_GIVE_M (see _torso_clear)."""
         other = next(s for s in SIDES if s != arm)
         idle = [i for name, i in self.planner.robot.links.items() if name.startswith(other + "_")]
         rest = [i for i in self.world._all_links if i not in set(idle)]
         saved = self.planner._save(arm)
         try:
             self.planner._set(arm, q)
-            with self.planner.at_yaw(yaw):
-                for h in np.linspace(0.0, height_m, max(2, int(math.ceil(height_m / step_m)) + 1)):
-                    with self.planner.at_torso(h):
-                        if (self.world.robot_hits(rest, margin_m=0.0) is not None
-                                or self.world.robot_hits(idle, margin_m=-IDLE_ARM_VOXEL_GIVE_M) is not None):
-                            return False
+            for yaw, h in itertools.product(yaws, heights):
+                with self.planner.at_yaw(yaw), self.planner.at_torso(h):
+                    if (self.world.robot_hits(rest, margin_m=margin_m) is not None
+                            or self.world.robot_hits(idle, margin_m=margin_m - IDLE_ARM_VOXEL_GIVE_M) is not None):
+                        return False
             return True
         finally:
             self.planner._restore(arm, saved)
+
+    def _turn_lift(self, arm, q, tool, yaw_from, yaw_to, hang, length):
+        """The torso lift (0, or of TURN_TORSO_LIFTS, smallest first) at which the robot can turn from yaw_from to
+        yaw_to holding the object at q (_turn_clear_holding), the torso rising first where it holds it: None when
+        none is clear. A tall object held over the table sweeps its neighbours as the base turns, at any height the
+        arm reaches (layouts_bench: 30 of 79 failed picks had carries refused for it, and the snack boxes retried
+        last were let go on piles); 15 cm higher it clears them. The torso rises at yaw_from and the robot turns
+        with it there as _torso_clear checks a rise (the tucked arm's elbow passes the side table's front edge)."""
+        if self._turn_clear_holding(arm, q, tool, yaw_from, yaw_to, hang, length):
+            return 0.0
+        yaws = np.linspace(yaw_from, yaw_to, max(2, int(math.ceil(abs(yaw_to - yaw_from) / 0.1)) + 1))
+        for lift in TURN_TORSO_LIFTS:
+            arc = [_rotate_xy((tool[0], tool[1], tool[2] + lift), a - yaw_from) for a in yaws]
+            # the turn checked as turn_clear does, the tucked arm let into the voxels as while the torso rises
+            if (G.held_object_hits(arc, hang, 0.5 * length, self._map_points) <= MAP_HIT_TOLERANCE
+                    and self._torso_clear(arm, q, lift, yaw_from)
+                    and self._robot_clear(arm, q, yaws, [lift], margin_m=0.01)):
+                return lift
+        return None
 
     def _turn_clear_holding(self, arm, q, tool, yaw_from, yaw_to, hang, length):
         """The robot turning from yaw_from to yaw_to holding the object at q (the tool at `tool` at yaw_from): the
@@ -653,9 +683,9 @@ class PickPlaceExecutor:
             drop = box.point_at(offset, side)
             for carry_yaw in ((0.0, turn) if (offset, side, under_top, turned) in near else (turn,)):
                 if carry_yaw not in turn_ok:
-                    turn_ok[carry_yaw] = carry_yaw == pick_yaw or self._turn_clear_holding(
+                    turn_ok[carry_yaw] = 0.0 if carry_yaw == pick_yaw else self._turn_lift(
                         arm, q_start, above, pick_yaw, carry_yaw, hang, length)
-                if not turn_ok[carry_yaw]:
+                if turn_ok[carry_yaw] is None:
                     self._why["turn holding the object"] += 1
                     continue
                 start = _rotate_xy(above, carry_yaw - pick_yaw)      # the tool once the base has turned
@@ -666,12 +696,14 @@ class PickPlaceExecutor:
                     carry_z = max(start[2], box.rim_z + CARRY_CLEARANCE_M + hang, top + CARRY_CLEARANCE_M + hang)
                     for extra in (0.0, RELEASE_TORSO_EXTRA_M):
                         options.append(((rank, carry_yaw != 0.0, extra, round(carry_z, 2), route_length),
-                                        (offset, side, turned), under_top, carry_yaw, extra, start, xy, carry_z))
+                                        (offset, side, turned), under_top, carry_yaw, extra, start, xy, carry_z,
+                                        turn_ok[carry_yaw]))
         # the best slot, no turn, the torso no higher than the carry needs, the lowest carry, the shortest
         options.sort(key=lambda o: o[0])
         tries, torso_ok, reach, out_of_reach, best_high = defaultdict(int), {}, {}, set(), None
         let_go_high = set()                              # slots (and base yaws) already planned with a high release
-        for (offset, side, turned), under_top, carry_yaw, extra, start, xy, carry_z in (o[1:] for o in options):
+        for (offset, side, turned), under_top, carry_yaw, extra, start, xy, carry_z, turn_lift in (
+                o[1:] for o in options):
             if (offset, side, turned, carry_yaw, extra) in let_go_high or (
                     extra and (offset, side, turned, carry_yaw, 0.0) not in let_go_high):
                 continue                 # another route would end the same; the torso higher only to let go lower
@@ -682,10 +714,13 @@ class PickPlaceExecutor:
             if torso is None:
                 self._why["carry too high"] += 1
                 continue
-            if (torso, carry_yaw) not in torso_ok:
-                torso_ok[torso, carry_yaw] = not torso or (self._torso_clear(arm, q_start, torso, carry_yaw)
-                                                           and self._torso_clear(arm, unfold.ready, torso, carry_yaw))
-            if not torso_ok[torso, carry_yaw]:
+            torso = max(torso, turn_lift)            # the torso rose before the turn (checked by _turn_lift)
+            rise_yaw = pick_yaw if turn_lift else carry_yaw
+            if (torso, carry_yaw, rise_yaw) not in torso_ok:
+                torso_ok[torso, carry_yaw, rise_yaw] = not torso or (
+                    self._torso_clear(arm, q_start, torso, rise_yaw)
+                    and self._torso_clear(arm, unfold.ready, torso, carry_yaw))
+            if not torso_ok[torso, carry_yaw, rise_yaw]:
                 self._why["torso lift"] += 1
                 continue
             lifted = (start[0], start[1], start[2] + torso)
@@ -759,7 +794,7 @@ class PickPlaceExecutor:
                     # gripper's own yaw) and the top of it (on whatever was under it)
                     sides = footprint[::-1] if turned else footprint if drop_yaw != grip_yaw else (max(footprint),) * 2
                     plan = (chain, lowered, (offset, side, *sides, under_top + height), torso, home, carry_yaw,
-                            drop_yaw, box.inner_floor_z + under_top)
+                            drop_yaw, box.inner_floor_z + under_top, bool(turn_lift))
                     self.log.debug("carry plan: slot (%.2f, %.2f)%s, base at %.2f rad, let go %.2f m above what is "
                                    "under it", offset, side, " turned" if turned else "", carry_yaw, fall)
                     if fall <= MAX_FALL_M:
@@ -898,10 +933,7 @@ class PickPlaceExecutor:
             out.phases["carry"] = self.sim.sim_time_s - t
             raise _Abort(f"the grasp did not hold: the object slipped from the fingers as the arm lifted it "
                          f"({lost}), back onto the table at the pick position", "grasp")
-        if turn:
-            lost = yield from self._turn_holding(arm, self._home_yaw + plan.carry_yaw)
-        if not lost and plan.torso:
-            lost = yield from self._torso_holding(arm, plan.torso)
+        lost = yield from self._turn_and_lift(arm, plan.carry_yaw, plan.torso, plan.torso_first)
         if not lost:
             lost = yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + plan.carry[1:], self.carry_speed,
                                            monitor=self._grip_monitor(arm))
@@ -956,7 +988,7 @@ class PickPlaceExecutor:
         is)."""
         height = perceived.estimate.height
         hang = plan.grasp.position[2] - perceived.table_z
-        carried = [(plan.carry, plan.torso, plan.carry_yaw)]
+        carried = [(plan.carry, plan.torso, plan.carry_yaw, plan.torso_first)]
         while True:
             touched = yield from self._follow(arm, plan.lower, self.release_speed, monitor=self._touch_monitor(arm))
             here = self.robot.arm_joint_values(arm)
@@ -982,11 +1014,7 @@ class PickPlaceExecutor:
                 yield from self._put_back(out, arm, carried, plan)
                 raise _Abort(f"no slot of the box lets {out.object_name} down without it standing out of the box on "
                              f"what is there ({len(carried)} tried): put back where it was picked", "box full")
-            lost = None
-            if abs(new.carry_yaw - plan.carry_yaw) > 1e-6:
-                lost = yield from self._turn_holding(arm, self._home_yaw + new.carry_yaw)
-            if not lost and abs(new.torso - self.robot.torso_height()) > 0.003:
-                lost = yield from self._torso_holding(arm, new.torso)
+            lost = yield from self._turn_and_lift(arm, new.carry_yaw, new.torso, new.torso_first)
             if not lost:
                 lost = yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + new.carry[1:],
                                                self.carry_speed, monitor=self._grip_monitor(arm))
@@ -994,7 +1022,7 @@ class PickPlaceExecutor:
                 out.dropped = True
                 raise _Abort(f"dropped the object while carrying it to another slot ({lost})", "dropped")
             plan = new
-            carried.append((plan.carry, plan.torso, plan.carry_yaw))
+            carried.append((plan.carry, plan.torso, plan.carry_yaw, plan.torso_first))
 
     def _put_back(self, out, arm, carried, plan):
         """From over the box back the way the object came (each carry in `carried` reversed, the torso and the
@@ -1002,14 +1030,12 @@ class PickPlaceExecutor:
         no room for leaves it on the table rather than dropping it."""
         self.log.info("%s arm: putting %s back where it was picked", arm, out.object_name)
         for k in range(len(carried) - 1, -1, -1):
-            path, _, _ = carried[k]
-            torso, yaw = carried[k - 1][1:] if k else (0.0, plan.base_yaw)
+            path, _, _, torso_first = carried[k]
+            torso, yaw = carried[k - 1][1:3] if k else (0.0, plan.base_yaw)
             lost = yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + path[::-1][1:],
                                            self.carry_speed, monitor=self._grip_monitor(arm))
-            if not lost and abs(self.robot.torso_height() - torso) > 0.003:
-                lost = yield from self._torso_holding(arm, torso)
-            if not lost and abs(self.robot.world_yaw() - (self._home_yaw + yaw)) > 0.005:
-                lost = yield from self._turn_holding(arm, self._home_yaw + yaw)
+            if not lost:                         # undone in the reverse order: turned high, turned back high
+                lost = yield from self._turn_and_lift(arm, yaw, torso, not torso_first)
             if lost:
                 out.dropped = True
                 raise _Abort(f"dropped the object while putting it back ({lost})", "dropped")
@@ -1030,9 +1056,29 @@ class PickPlaceExecutor:
                                  G.opening_for(plan.grasp.mode, plan.grasp.expected_width))
         if carry is None:
             return None
-        carry_path, lower, slot, torso, home, carry_yaw, release_yaw, support_z = carry
+        carry_path, lower, slot, torso, home, carry_yaw, release_yaw, support_z, torso_first = carry
         return replace(plan, carry=carry_path, lower=lower, slot=slot, torso=torso, home=home, carry_yaw=carry_yaw,
-                       release_yaw=release_yaw, support_z=support_z)
+                       release_yaw=release_yaw, support_z=support_z, torso_first=torso_first)
+
+    def _turn_and_lift(self, arm, yaw, torso_m, torso_first):
+        """Turn the base to `yaw` (relative to home) and move the torso to torso_m holding the object, the torso
+        first when torso_first (the turn planned with it there), each only when it is not there already: the reason
+        the object was lost, or None."""
+        def turn():
+            if abs(self.robot.world_yaw() - (self._home_yaw + yaw)) <= 0.005:
+                return None
+            return (yield from self._turn_holding(arm, self._home_yaw + yaw))
+
+        def lift():
+            if abs(self.robot.torso_height() - torso_m) <= 0.003:
+                return None
+            return (yield from self._torso_holding(arm, torso_m))
+
+        for move in ((lift, turn) if torso_first else (turn, lift)):
+            lost = yield from move()
+            if lost:
+                return lost
+        return None
 
     def _torso_holding(self, arm, height_m):
         self.robot.command_torso(height_m)
