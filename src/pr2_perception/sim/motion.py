@@ -25,6 +25,8 @@ ARM_CAPSULES = (("upper_arm_roll_link", "elbow_flex_link", 0.06),
                 ("elbow_flex_link", "wrist_flex_link", 0.05),
                 ("wrist_flex_link", None, 0.06))
 PALM_FRONT_M = 0.13
+WRIST_UNJAM_ROLL_RAD = 0.2       # a wrist roll that frees jammed fingers (ArmMover.open_gripper)
+JAMMED_FINGERS_M = 0.003         # fingers told to open that moved less than this are jammed
 
 
 def points_near_segment(points, a, b, radius):
@@ -499,6 +501,27 @@ class ArmMover:
                 break
             last = now
         return self.robot.gripper_opening(side)
+
+    def open_gripper(self, side, opening, max_s=1.0, roll_rad=WRIST_UNJAM_ROLL_RAD):
+        """gripper(), for letting go of a held object: fingers that have not moved at all are jammed, and are freed
+        by rolling the wrist roll_rad one way, then the other, as they keep opening. A mesh object's edge wedged on
+        the pads' edges presses them with 20-45 N across their travel, whose friction outdoes the 40 N finger
+        motors: closing again and opening higher up had not freed them (layouts_bench layout 18's glue,
+        --course-fixtures layout 3's soap2, both carried out of the box still held); rolling moves the contact,
+        and the first roll freed both. The wrist stays rolled (the next motion brings it back). Returns the
+        opening."""
+        start = self.robot.gripper_opening(side)
+        opened = yield from self.gripper(side, opening, max_s=max_s)
+        q = list(self.robot.arm_joint_values(side))
+        roll = self.robot.arm_joint_names(side).index(f"{side}_wrist_roll_joint")
+        for turn in (roll_rad, -roll_rad):
+            if opened >= start + JAMMED_FINGERS_M or opened >= opening - JAMMED_FINGERS_M:
+                break
+            rolled = list(q)
+            rolled[roll] += turn
+            yield from self.follow(side, [self.robot.arm_joint_values(side), rolled], settle_max_s=0.3)
+            opened = yield from self.gripper(side, opening, max_s=max_s)
+        return opened
 
     def lift_torso(self, height_m, tol=0.003, max_s=8.0):
         """Raise or lower the torso to height_m (the arms held as they are); returns True when it got there."""

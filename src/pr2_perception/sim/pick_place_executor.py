@@ -949,7 +949,7 @@ class PickPlaceExecutor:
         held = self.robot.gripper_opening(arm)
         release = min(2 * G.FINGER_TRAVEL, held + 2 * G.CLEARANCE_M)
         while True:
-            opened = yield from self.mover.gripper(arm, release, max_s=0.6)
+            opened = yield from self.mover.open_gripper(arm, release, max_s=0.6)
             # let go once the fingers have opened past the object's sides and do not both touch something: counting
             # only the full opening asked for as let go had closed them on it again, and let it go higher up, from
             # where a biscuit box fell out (layouts_bench --course-fixtures layout 17: the fingers stopped 0.065 m
@@ -1040,7 +1040,7 @@ class PickPlaceExecutor:
                 out.dropped = True
                 raise _Abort(f"dropped the object while putting it back ({lost})", "dropped")
         yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + plan.lift[::-1][1:], self.lift_speed)
-        yield from self.mover.gripper(arm, plan.grasp.opening, max_s=0.5)
+        yield from self.mover.open_gripper(arm, plan.grasp.opening, max_s=0.5)
         yield from self._follow(arm, plan.lift, self.lift_speed, free=True)
 
     def _plan_release_again(self, arm, plan, perceived, state):
