@@ -647,6 +647,13 @@ def test_a_release_is_blocked_where_the_held_object_or_the_opening_fingers_meet_
     # above the wall's top everything opens
     assert not E._release_blocked(wall, (0.05, 0.0), 0.0, footprint, full, 0.90, hang, 0.95)
     assert not E._release_blocked(wall, (-0.05, 0.0), 0.0, footprint, full, 0.76, hang, 0.9)
+    # a wall the map has only the rim of (its inner face hidden from the camera): the object let down 4.5 cm
+    # from it is clear of it, the jaw outside the object comes down on it; not once the object is further in
+    rim = wall[wall[:, 2] >= 0.79 - 1e-9]
+    narrow = G.opening_for("narrow", 0.03)
+    assert E._release_blocked(rim, (0.03, 0.0), 0.0, thin, narrow, 0.70, hang, 0.9)
+    assert not E._release_blocked(rim, (0.03, 0.0), math.pi / 2, thin[::-1], narrow, 0.70, hang, 0.9)
+    assert not E._release_blocked(rim, (-0.02, 0.0), 0.0, thin, narrow, 0.70, hang, 0.9)
 
 
 def test_an_object_that_touches_down_on_something_unknown_goes_to_another_slot():

@@ -818,12 +818,16 @@ class PickPlaceExecutor:
         """True when the held object going straight down from carry_z to a release at tool height release_z, or
         the fingers opening there, would meet the collision map (the box's walls; the arm is checked apart): let
         down beside a wall, a biscuit box had caught the rim and was let go on it, outside the box (layouts_bench
-        layout 3). footprint: the held object's (half across, half along) its fingers' closing direction;
-        opening: the fingers' at the release."""
+        layout 3). The fingers are checked all the way down as well as opened: beside an end wall, a slot whose
+        fingers close along the box lets the object down clear of the wall while the jaw outside it, 4-5 cm past
+        the object, comes down on the rim (--course-fixtures layouts 3 and 25). footprint: the held object's (half
+        across, half along) its fingers' closing direction; opening: the fingers' at the release."""
         half_v, half_u = footprint
-        boxes = [((-half_u, half_u), (-half_v, half_v), (release_z - hang, carry_z))]
-        boxes += G.finger_boxes(release_z, opening)
-        return G.count_in_boxes(points, drop_xy, drop_yaw, boxes, margin_m=RELEASE_MARGIN_M) > MAP_HIT_TOLERANCE
+        held = [((-half_u, half_u), (-half_v, half_v), (release_z - hang, carry_z))]
+        hits = G.count_in_boxes(points, drop_xy, drop_yaw, held, margin_m=RELEASE_MARGIN_M)
+        hits += G.count_in_boxes(points, drop_xy, drop_yaw, G.finger_boxes(release_z, opening),
+                                 margin_m=RELEASE_MARGIN_M, sweep_up_m=carry_z - release_z)
+        return hits > MAP_HIT_TOLERANCE
 
     def _joint_carry(self, arm, q_start, q_over, hang, radius, max_tilt_rad=0.5, step_rad=0.05):
         """A joint path from q_start to q_over (straight, else RRT round the map's obstacles) along which the
