@@ -679,6 +679,39 @@ def test_an_object_that_touches_down_on_something_unknown_goes_to_another_slot()
         _arm_home(sim, "right")
 
 
+def test_an_object_that_hangs_from_one_finger_when_it_touches_is_let_go_there():
+    """The unknown plate of the test below, and a grip that has failed by the time the biscuit box touches it (the
+    fingers' contacts read as one finger on it: what a box held by its top and turned in the jaws gives): it is
+    let go there, over the box, rather than carried to another slot or put back."""
+    with _alone("biscuits", seed=2) as (sim, target, cmap):
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        box = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX).box
+        half_z = (box.inner_floor_z + 0.12 - box.floor_z) / 2
+        _unseen_block(sim, (0.14, 0.28, half_z), (*box.centre, box.floor_z + half_z))
+        touch, hold = executor._touch_monitor, executor._holding
+        failed = []
+
+        def touch_monitor(arm):
+            monitor = touch(arm)
+
+            def touched():
+                why = monitor()
+                failed.append(bool(why))
+                return why
+            return touched
+        executor._touch_monitor = touch_monitor
+        executor._holding = lambda arm, opening=None: False if any(failed) else hold(arm, opening)
+        try:
+            out = executor.execute("biscuits", "right", target, RIGHT_BOX, cmap)
+        finally:
+            executor.close()
+        assert any(failed) and "put back" not in out.message and not out.dropped, out.message
+        assert len(executor._placed[(round(RIGHT_BOX[0], 2), round(RIGHT_BOX[1], 2))]) == 1   # no other slot
+        end = sim.object_states()["biscuits"]
+        assert box.contains_xy(end.position[:2])
+        _arm_home(sim, "right")
+
+
 def test_an_object_the_box_has_no_room_for_is_put_back():
     """A plate the executor does not know of fills the box 12 cm above its floor: every slot tried, the biscuit box
     touches down on it with its middle above the rim; it is put back where it was picked, the pick fails as

@@ -987,8 +987,9 @@ class PickPlaceExecutor:
         box holds something the executor's memory of it does not (an item that toppled after it was let go: in
         layouts_bench layout 26 a snack box came down on a book fallen over into its slot, and fell out): that is
         remembered, the arm goes back up and another slot is planned (up to MAX_RELEASE_SLOTS in all); when none
-        lets it down, the object is put back where it was picked (_put_back) and the pick fails. Otherwise the
-        object is let go where it touched. Returns (the plan released by, the way back up from where the arm
+        lets it down, the object is put back where it was picked (_put_back) and the pick fails. Otherwise, and
+        when only one finger still touches it (it is no longer held between them), the object is let go where it
+        touched. Returns (the plan released by, the way back up from where the arm
         is)."""
         height = perceived.estimate.height
         hang = plan.grasp.position[2] - perceived.table_z
@@ -999,6 +1000,12 @@ class PickPlaceExecutor:
             k = int(np.argmin([np.max(np.abs(np.subtract(q, here))) for q in plan.lower]))
             up = [here] + plan.lower[:k + 1][::-1]
             if not touched:
+                return plan, up
+            if not self._holding(arm):
+                # only one finger on it: the object has turned out of the grip and hangs from a jaw (a biscuit
+                # box held by its top, --course-fixtures layout 7). Carried on to another slot it had fallen
+                # outside the box; over the box, it is let go here
+                self.log.info("%s arm: the object hangs from one finger over the box; letting go here", arm)
                 return plan, up
             bottom = self.robot.tool_pose(arm).position[2] - hang
             if bottom <= plan.support_z + RELEASE_GAP_M + TOUCH_SLACK_M or bottom + 0.5 * height <= plan.box.rim_z:
