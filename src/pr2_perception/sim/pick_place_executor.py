@@ -989,8 +989,7 @@ class PickPlaceExecutor:
         remembered, the arm goes back up and another slot is planned (up to MAX_RELEASE_SLOTS in all); when none
         lets it down, the object is put back where it was picked (_put_back) and the pick fails. Otherwise, and
         when only one finger still touches it (it is no longer held between them), the object is let go where it
-        touched. Returns (the plan released by, the way back up from where the arm
-        is)."""
+        touched. Returns (the plan released by, the way back up from where the arm is)."""
         height = perceived.estimate.height
         hang = plan.grasp.position[2] - perceived.table_z
         carried = [(plan.carry, plan.torso, plan.carry_yaw, plan.torso_first)]
