@@ -647,8 +647,8 @@ def test_a_release_is_blocked_where_the_held_object_or_the_opening_fingers_meet_
     # above the wall's top everything opens
     assert not E._release_blocked(wall, (0.05, 0.0), 0.0, footprint, full, 0.90, hang, 0.95)
     assert not E._release_blocked(wall, (-0.05, 0.0), 0.0, footprint, full, 0.76, hang, 0.9)
-    # a wall the map has only the rim of (its inner face hidden from the camera): the object let down 4.5 cm
-    # from it is clear of it, the jaw outside the object comes down on it; not once the object is further in
+    # a wall the map has only the rim of (its inner face hidden from the camera): the object let down 5.5 cm from
+    # it is clear of it, the jaw outside the object comes down on it; not once the object is further in
     rim = wall[wall[:, 2] >= 0.79 - 1e-9]
     narrow = G.opening_for("narrow", 0.03)
     assert E._release_blocked(rim, (0.03, 0.0), 0.0, thin, narrow, 0.70, hang, 0.9)
