@@ -732,3 +732,50 @@ def test_an_object_the_box_has_no_room_for_is_put_back():
         assert np.hypot(*np.subtract(end.position[:2], start[:2])) < 0.03 and end.aabb_min[2] < 0.63
         assert out.knocked == []
         _arm_home(sim, "right")
+
+
+def test_a_box_filled_to_its_rim_is_full_before_anything_moves():
+    """The executor remembers the box filled all over up to its rim: no slot could hold the biscuit box inside it
+    (an eraser planned onto a biscuit box whose top was at the rim fell out, --course-fixtures layout 18), so the
+    pick fails as "box full" before anything moves."""
+    with _alone("biscuits", seed=2) as (sim, target, cmap):
+        start = sim.object_states()["biscuits"].position
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        box = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX).box
+        depth = box.rim_z - box.inner_floor_z
+        executor._placed[(round(RIGHT_BOX[0], 2), round(RIGHT_BOX[1], 2))] = [(0.0, 0.0, 0.4, 0.2, depth - 0.01)]
+        before = sim.sim_time_s
+        try:
+            out = executor.execute("biscuits", "right", target, RIGHT_BOX, cmap)
+        finally:
+            executor.close()
+        assert not out.success and out.failure == "box full" and "no room left" in out.message, out.message
+        assert not out.grasped and sim.sim_time_s - before < 2.5                          # the final settle only
+        assert np.allclose(sim.object_states()["biscuits"].position, start, atol=0.005)
+        _arm_home(sim, "right")
+
+
+def test_an_object_that_touches_down_at_the_rim_is_not_let_go_there():
+    """The executor remembers a plate 6.5 cm below the rim all over the box, and something it does not know of
+    stands under the first slot with its top 8 mm below the rim: the biscuit box touches down on that about where
+    the plan expected it to rest, but with its bottom that close to the rim it could not stay inside the box there (layout 15
+    of --course-fixtures: let go on a snack box's top, it fell out). The arm backs up and it goes to another slot."""
+    with _alone("biscuits", seed=2) as (sim, target, cmap):
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        key = (round(RIGHT_BOX[0], 2), round(RIGHT_BOX[1], 2))
+        box = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX).box
+        plate = (0.0, 0.0, 0.4, 0.2, box.rim_z - box.inner_floor_z - 0.065)
+        executor._placed[key] = [plate]
+        first = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX)
+        assert first.support_z == pytest.approx(box.rim_z - 0.065)
+        half_z = (box.rim_z - 0.008 - box.floor_z) / 2
+        _unseen_block(sim, (0.04, 0.04, half_z), (*box.point_at(*first.slot[:2]), box.floor_z + half_z))
+        try:
+            out = executor.execute("biscuits", "right", target, RIGHT_BOX, cmap)
+        finally:
+            executor.close()
+        assert out.success and not out.dropped, out.message
+        remembered = executor._placed[key]
+        assert len(remembered) == 3 and remembered[1][4] > plate[4]     # the plate, the block touched, the biscuits
+        assert sim.object_states()["biscuits"].aabb_min[2] < box.rim_z - 0.05      # not on the block
+        _arm_home(sim, "right")
