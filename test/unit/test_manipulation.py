@@ -758,9 +758,8 @@ def test_a_box_filled_to_its_rim_is_full_before_anything_moves():
 def test_an_object_that_touches_down_at_the_rim_is_not_let_go_there():
     """The executor remembers a plate 6.5 cm below the rim all over the box, and something it does not know of
     stands under the first slot with its top 8 mm below the rim: the biscuit box touches down on that about where
-    the plan expected it to rest, but with its bottom that close to the rim it could not stay inside the box there
-    (layout 15 of --course-fixtures: let go on a snack box's top, it fell out). The arm backs up and it goes to
-    another slot."""
+    the plan expected it to rest, but with its bottom that close to the rim it could not stay inside the box there (layout 15
+    of --course-fixtures: let go on a snack box's top, it fell out). The arm backs up and it goes to another slot."""
     with _alone("biscuits", seed=2) as (sim, target, cmap):
         executor = PickPlaceExecutor(sim, planning_budget_s=None)
         key = (round(RIGHT_BOX[0], 2), round(RIGHT_BOX[1], 2))
