@@ -64,7 +64,6 @@ RELEASE_GAP_M = 0.05             # ... or this far above what is under it in the
 MAX_FALL_M = 0.12                # a release from higher (more than two release steps) is taken only when
 #                                  no slot lets the item down further,
 MAX_HIGH_RELEASE_PLANS = 6       # and at most this many such plans are made before the best of them is taken
-SUPPORT_BELOW_RIM_M = 0.02       # what the object is let go on in a box stands at least this far below its rim
 CARRY_CLEARANCE_M = 0.03         # the held object's bottom at least this far above the rim while carried in
 CARRY_HIT_TOLERANCE = 15       # perceived points a carry route may sweep (stray noise cells) and still count as free
 MAP_HIT_TOLERANCE = 2          # collision-map points (2 cm cells, noise filtered) a held object may sweep
@@ -664,8 +663,7 @@ class PickPlaceExecutor:
         torso lifted when that is out of the arm's comfortable reach. The object goes down into the box to just
         above what is under it (a short drop cannot bounce out), or, when the arm, the held object or the fingers
         opening (to `opening`) would meet a wall there, less far; it is let go from more than MAX_FALL_M above what
-        is under it only when no slot lets it down further. No slot is on what reaches within SUPPORT_BELOW_RIM_M
-        of the rim; raises _Abort ("box full") when that leaves none."""
+        is under it only when no slot lets it down further."""
         key = _box_key(box)
         across_box = G.wrap_half_turn(box.long_yaw + math.pi / 2)   # fingers closing across the box
         along_box = G.wrap_half_turn(box.long_yaw)
@@ -674,12 +672,6 @@ class PickPlaceExecutor:
         half_along, half_across = footprint
         ranked = drop_slots(self._placed[key], half_along, half_across, (-1.0, 1.0), box.inner_half_long(),
                             box.inner_half_short(), min_apart_m=0.03, turnable=True, reach_first=SLOT_RANGE)
-        # a slot whose support reaches the rim cannot hold the object inside the box (its bottom below the rim):
-        # planned on a biscuit box whose top was at the rim, an eraser fell out (--course-fixtures layout 18)
-        ranked = [s for s in ranked if s[2] < box.rim_z - box.inner_floor_z - SUPPORT_BELOW_RIM_M]
-        if not ranked:
-            raise _Abort(f"the dropbox has no room left: wherever the object would fit, what is in the box already "
-                         f"reaches within {SUPPORT_BELOW_RIM_M:.2f} m of its rim", "box full")
         # the best six, then the best on the centre line (the easiest reach: in the challenge world's boxes the
         # best six were all out of reach), then the best within SLOT_RANGE (no turn)
         near = [s for s in ranked if SLOT_RANGE[0] - 1e-9 <= s[0] <= SLOT_RANGE[1] + 1e-9]
@@ -995,8 +987,7 @@ class PickPlaceExecutor:
         box holds something the executor's memory of it does not (an item that toppled after it was let go: in
         layouts_bench layout 26 a snack box came down on a book fallen over into its slot, and fell out): that is
         remembered, the arm goes back up and another slot is planned (up to MAX_RELEASE_SLOTS in all); when none
-        lets it down, the object is put back where it was picked (_put_back) and the pick fails. So is a touch
-        within SUPPORT_BELOW_RIM_M of the rim, wherever planned: the object cannot rest inside there. Otherwise, and
+        lets it down, the object is put back where it was picked (_put_back) and the pick fails. Otherwise, and
         when only one finger still touches it (it is no longer held between them), the object is let go where it
         touched. Returns (the plan released by, the way back up from where the arm is)."""
         height = perceived.estimate.height
@@ -1016,9 +1007,7 @@ class PickPlaceExecutor:
                 self.log.info("%s arm: the object hangs from one finger over the box; letting go here", arm)
                 return plan, up
             bottom = self.robot.tool_pose(arm).position[2] - hang
-            inside = bottom < plan.box.rim_z - SUPPORT_BELOW_RIM_M
-            if inside and (bottom <= plan.support_z + RELEASE_GAP_M + TOUCH_SLACK_M
-                           or bottom + 0.5 * height <= plan.box.rim_z):
+            if bottom <= plan.support_z + RELEASE_GAP_M + TOUCH_SLACK_M or bottom + 0.5 * height <= plan.box.rim_z:
                 self.log.info("%s arm: the object touched down %.2f m above the box's floor; letting go there", arm,
                               bottom - plan.box.inner_floor_z)
                 return replace(plan, slot=plan.slot[:4] + (bottom - plan.box.inner_floor_z + height,)), up
