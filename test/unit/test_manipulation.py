@@ -244,23 +244,6 @@ def test_drop_slots_fill_a_row_beside_an_item_before_stacking():
     assert all(np.hypot(a[0] - b[0], a[1] - b[1]) >= 0.05 - 1e-9 for i, a in enumerate(spread) for b in spread[:i])
 
 
-
-def test_drop_slots_pack_each_item_against_the_last_leaving_one_run_of_floor_free():
-    """A biscuit-box-sized item at the end wall, then a soap-sized one: the second goes against the first rather than
-    to the other end of the reach, so the rest of the box stays one run of floor, wide enough for a snack box."""
-    reach, half, half_across = (-0.10, 0.22), 0.275, 0.135
-    first = drop_slots([], 0.085, 0.08, (-1.0, 1.0), half, half_across, reach_first=reach, turnable=True)[0]
-    first_along = 0.08 if first[3] else 0.085
-    assert first[0] == pytest.approx(half - first_along, abs=1e-6)              # against the end wall
-    placed = [(first[0], first[1], first_along, 0.165 - first_along, 0.157)]
-    x, _, under, turned = drop_slots(placed, 0.06, 0.074, (-1.0, 1.0), half, half_across, reach_first=reach,
-                                     turnable=True)[0]
-    along = 0.074 if turned else 0.06
-    assert under == 0.0 and 0.03 - 1e-6 <= first[0] - first_along - (x + along) <= 0.04 + 1e-6   # snug against it
-    placed.append((x, 0.0, along, 0.134 - along, 0.105))
-    snacks = drop_slots(placed, 0.0625, 0.082, (-1.0, 1.0), half, half_across, turnable=True)[0]
-    assert snacks[2] == 0.0                                                      # on the floor, not on an item
-
 # --- real picks ------------------------------------------------------------------------------------------------------
 def perceived_map(sim, target):
     """The collision map pr2_mover would publish: the side tables and dropboxes seen turned, the table and every

@@ -22,13 +22,9 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
     An offset costs its footprint's overlap with each earlier one (grown by clearance_m: a dropped item lands some
     cm from where it was let go, 5 cm once in layouts_bench's layout 26) weighted by that item's height, heavily
     when it stands out of the box (an item dropped on it would rest above the rim). Ties go to offsets within
-    reach_first (along; the gripper gets there without the base turning), then to snug ones (against an end wall,
-    or within step_m of the clearance from an earlier item beside it, along the box or across it), then far from
-    the middle along the box, then to its centre line: items pack from the ends, side by side where they fit,
-    before any lands on another (layouts_bench --budget 0: 160 of 187 placed this way, 157 with the centre line
-    first). Snug, each item packs against the last rather than at the other end of the reach, leaving one run of
-    floor free for a big item still to come: gaps a few cm short of a snack box's width at both ends of a box had
-    left it only a biscuit box to stand on, and it fell out (--course-fixtures layouts 0 and 8).
+    reach_first (along; the gripper gets there without the base turning), then far from the middle along the box,
+    then to its centre line: items pack from the ends, side by side where they fit, before any lands on another
+    (layouts_bench --budget 0: 160 of 187 placed this way, 157 with the centre line first).
     Across, a footprint keeps wall_margin_m more from the walls than half_interior_across
     says (a box estimated from its points comes out ~2 cm wider than it is). turnable: the item may also go in a
     quarter turn round (its footprint half_across x half_along). min_apart_m > 0 keeps only offsets that far from
@@ -39,10 +35,10 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
     if turnable:
         grids.append(_slot_grid(placed, half_across, half_along, slot_range, half_interior, half_interior_across,
                                 depth_m, step_m, clearance_m, wall_margin_m))
-    x, y, cost, under, snug = (np.concatenate([g[k] for g in grids]) for k in range(5))
+    x, y, cost, under = (np.concatenate([g[k] for g in grids]) for k in range(4))
     turned = np.concatenate([np.full(len(g[0]), k == 1) for k, g in enumerate(grids)])
     far = np.zeros(len(x)) if reach_first is None else ((x < reach_first[0] - 1e-9) | (x > reach_first[1] + 1e-9))
-    order = np.lexsort((np.round(np.abs(y), 8), -np.round(np.abs(x), 8), ~snug, far, np.round(cost, 8)))
+    order = np.lexsort((np.round(np.abs(y), 8), -np.round(np.abs(x), 8), far, np.round(cost, 8)))
     slots = []
     for i in order:
         if min_apart_m > 0 and any(t == turned[i] and math.hypot(x[i] - a, y[i] - b) < min_apart_m
@@ -54,7 +50,7 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
 
 def _slot_grid(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m, step_m,
                clearance_m, wall_margin_m):
-    """drop_slots' candidate offsets for one footprint: along, across, cost, top of what is under each, snug."""
+    """drop_slots' candidate offsets for one footprint: along, across, cost, top of what is under each."""
     lo = max(slot_range[0], -half_interior + half_along)
     hi = min(slot_range[1], half_interior - half_along)
     if lo > hi:                                   # longer than the box allows: its middle
@@ -65,16 +61,13 @@ def _slot_grid(placed, half_along, half_across, slot_range, half_interior, half_
     acrosses = np.unique(np.concatenate([-out, out]))
     x, y = (a.ravel() for a in np.meshgrid(alongs, acrosses, indexing="ij"))
     cost, under = np.zeros(len(x)), np.zeros(len(x))
-    snug = (x - half_along <= -half_interior + step_m) | (x + half_along >= half_interior - step_m)   # at an end wall
     for offset, side, half, half_side, height in placed:
         along = np.minimum(x + half_along, offset + half) - np.maximum(x - half_along, offset - half)
         across = np.minimum(y + half_across, side + half_side) - np.maximum(y - half_across, side - half_side)
         near = np.clip(along + clearance_m, 0.0, None) * np.clip(across + clearance_m, 0.0, None)
         cost += near * (height + (10.0 if height > depth_m - 0.02 else 0.0))
         under = np.where((along > 0) & (across > 0), np.maximum(under, height), under)
-        close = -(clearance_m + step_m + 1e-9)                 # beside the item, along the box or across it
-        snug |= ((across > 0) & (along < 0) & (along >= close)) | ((along > 0) & (across < 0) & (across >= close))
-    return x, y, cost, under, snug
+    return x, y, cost, under
 
 
 @dataclass(frozen=True)
