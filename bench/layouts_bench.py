@@ -5,10 +5,11 @@ Per layout: load the world, look at both side tables (turning in place) for the 
 the pick list the way pr2_mover does (manipulation.pick_session): before each request a fresh frame is recognised
 (ObjectRecognizer with the trained model), the request goes to the first pending item it shows, and the collision
 map (the perceived table and objects, the side tables seen while turned, the target removed) goes with it to
-PickPlaceExecutor. Scored from the simulator's final state: pick-list items in their correct dropbox, dropped (held,
-then not in a box), knocked over (another object moved > 2 cm or left the table), unreachable, grasp failures
-(nothing grasped, or lost in the lift straight up from the grasp, back where it stood),
-simulated seconds per pick.
+PickPlaceExecutor. Scored from the simulator's final state: pick-list items in their correct dropbox (with the rate's
+95% Wilson interval: over ~190 items it is some percent wide), dropped (objects held, then in no box and off the
+table at the end: let go outside, lost on the way, or pushed out after they were placed), knocked over (another
+object moved > 2 cm or left the table), unreachable, grasp failures (nothing grasped, or lost in the lift straight
+up from the grasp, back where it stood), simulated seconds per pick.
 
     python3 bench/layouts_bench.py [--layouts 30] [--first-seed 0 | --seeds S ...] [--models-dir DIR]
                                    [--course-fixtures] [--model results/model.npz] [--budget 6.0] [-v]
@@ -33,7 +34,7 @@ from pr2_perception.manipulation.collision_map import LOOK_AROUND_YAWS, Collisio
 from pr2_perception.manipulation.pick_list import PickItem, read_dropboxes  # noqa: E402
 from pr2_perception.manipulation.pick_place import Detection  # noqa: E402
 from pr2_perception.manipulation.pick_session import PickSession  # noqa: E402
-from pr2_perception.evaluation.outcomes import in_dropbox  # noqa: E402
+from pr2_perception.evaluation.outcomes import ended_outside, in_dropbox, wilson_interval  # noqa: E402
 from pr2_perception.sim.layouts import layout_scene_num, random_layout  # noqa: E402
 from pr2_perception.sim.motion import ArmMover, run_steps  # noqa: E402
 from pr2_perception.sim.pick_place_executor import DEFAULT_PLANNING_BUDGET_S, PickPlaceExecutor  # noqa: E402
@@ -96,8 +97,14 @@ def run_world(scene, pick_list, dropboxes, recognizer, models_dirs, seed, scene_
                                                         final[box_of[item.name]].aabb_min,
                                                         final[box_of[item.name]].aabb_max)]
     knocked = sorted({k for o in outcomes for k in o.knocked})
+    # dropped: the objects the robot held that ended in no box and off the table, whatever the pick's own outcome
+    # said (an item placed, then pushed out of the box by a later one, is one too), and those a pick saw fall
+    held = [o.picked_name for o in outcomes if o.grasped and o.picked_name]
+    outside = ended_outside(final, held, final.get("table"))
+    dropped = sorted(set(outside) | {o.picked_name or o.object_name for o in outcomes if o.dropped})
     return dict(items=len(pick_list), correct=len(correct), outcomes=outcomes, knocked=knocked,
-                dropped=sum(1 for o in outcomes if o.dropped),
+                dropped=len(dropped), moved_out=[n for n in outside if not any(
+                    o.dropped and (o.picked_name or o.object_name) == n for o in outcomes)],
                 unreachable=sum(1 for o in outcomes if o.failure == "unreachable"),
                 grasp=sum(1 for o in outcomes if o.failure == "grasp"),
                 missing=session.summary()["never_seen"], wall=time.perf_counter() - started,
@@ -155,6 +162,8 @@ def main(argv=None):
         for o in r["outcomes"]:
             if not o.success:
                 print(f"{'':>14}- {o.object_name} ({o.arm}): {o.message}{rejected_note(o)}", flush=True)
+        for m in r["moved_out"]:
+            print(f"{'':>14}- {m}: placed, then out of the box at the end (moved after it was let go)", flush=True)
         for m in r["missing"]:
             print(f"{'':>14}- {m}: never detected", flush=True)
         if r["knocked"]:
@@ -163,7 +172,9 @@ def main(argv=None):
     correct = sum(r["correct"] for r in rows)
     times = [t for r in rows for t in r["times"]]
     plans = [t for r in rows for t in r["plan"]]
-    print(f"\ntotal: {correct}/{items} pick-list items in the correct dropbox ({100.0 * correct / max(items, 1):.1f}%)"
+    low, high = wilson_interval(correct, items)
+    print(f"\ntotal: {correct}/{items} pick-list items in the correct dropbox ({100.0 * correct / max(items, 1):.1f}%"
+          f", 95% interval {100 * low:.1f}-{100 * high:.1f}%)"
           f", {sum(r['dropped'] for r in rows)} dropped, {sum(len(r['knocked']) for r in rows)} knocked, "
           f"{sum(r['unreachable'] for r in rows)} unreachable, {sum(r['grasp'] for r in rows)} grasp failures, "
           f"{sum(len(r['missing']) for r in rows)} never detected; sim time per pick median "

@@ -4,7 +4,8 @@
 Each run goes the way the ROS flow does (bench/layouts_bench.run_world): look at both side tables for the
 collision map, then before each request recognise a fresh frame, pick the first pending pick-list item it shows,
 and execute it with PickPlaceExecutor planning in that map. The seed changes the sensor noise and so the perceived
-pick positions. Scored from the simulator's final state: items in their correct dropbox, dropped, knocked over,
+pick positions. Scored from the simulator's final state: items in their correct dropbox, dropped (held, then in no
+box and off the table at the end: layouts_bench.run_world), knocked over,
 simulated seconds per pick.
 
     python3 bench/pick_place_bench.py [--scenes 1 2 3] [--seeds 0 1 2] [--model results/model.npz] [--reverse]
@@ -58,6 +59,8 @@ def main(argv=None):
             for o in r["outcomes"]:
                 if not o.success:
                     print(f"{'':>11}- {o.object_name}: {o.message}{rejected_note(o)}", flush=True)
+            for m in r["moved_out"]:
+                print(f"{'':>11}- {m}: placed, then out of the box at the end (moved after it was let go)", flush=True)
             if r["knocked"]:
                 print(f"{'':>11}- knocked: {', '.join(r['knocked'])}", flush=True)
     items = sum(r["items"] for r in rows)
