@@ -83,3 +83,19 @@ def test_unused_voxels_wait_apart_far_below_the_world(world):
                        for b in world._bodies[1:]])
     assert (parked[:, 2] < -50).all()
     assert len(np.unique(np.round(parked[:, :2], 3), axis=0)) == len(parked)
+
+
+def test_open_fingers_meet_what_closed_ones_clear(world):
+    """ArmPlanner.at_opening: the planner tests the arm with its fingers open (each 4.5 cm beside the tool when fully
+    open), then puts the fingers back as they were."""
+    world.sync({n: 0.0 for n in world.robot.arm_joint_names("left")})       # the arm straight ahead
+    pose = world.robot.tool_pose("left")
+    beside = np.asarray(p.getMatrixFromQuaternion(pose.orientation)).reshape(3, 3)[:, 1]   # the fingers' axis
+    world.set_map([np.asarray(pose.position) + 0.065 * beside])
+    assert len(world.voxels) == 1                        # not taken for the robot itself
+    planner = ArmPlanner(world.robot, world.client)
+    assert world.robot_hits() is None
+    with planner.at_opening("left", 0.09):
+        assert world.robot_hits() is not None
+    assert world.robot.gripper_opening("left") == pytest.approx(0.0, abs=1e-6)
+    assert world.robot_hits() is None

@@ -18,6 +18,7 @@ import numpy as np
 import pybullet as p
 
 from ..manipulation.grasp import GRIPPER_DOWN
+from .robot import FINGER_JOINTS, MAX_GRIPPER_OPENING_M
 
 # The arm as capsules for testing it against the perceived cloud: (from link, to link or None, radius); None: the
 # palm's front, 0.13 ahead of the wrist along the approach axis (the fingers are checked by grasp.plan_grasp).
@@ -124,6 +125,21 @@ class ArmPlanner:
             yield
         finally:
             p.resetJointState(self.robot.body, idx, saved[0], saved[1], physicsClientId=self.client)
+
+    @contextmanager
+    def at_opening(self, side, opening_m):
+        """Evaluate with the gripper of `side` opened to opening_m (finger joints restored afterwards, motors
+        untouched)."""
+        indices = [self.robot.joints[f"{side}_{f}"].index for f in FINGER_JOINTS]
+        saved = [p.getJointState(self.robot.body, i, physicsClientId=self.client)[:2] for i in indices]
+        half = min(max(float(opening_m), 0.0), MAX_GRIPPER_OPENING_M) / 2.0
+        for i in indices:
+            p.resetJointState(self.robot.body, i, half, 0.0, physicsClientId=self.client)
+        try:
+            yield
+        finally:
+            for i, (q, v) in zip(indices, saved):
+                p.resetJointState(self.robot.body, i, q, v, physicsClientId=self.client)
 
     def _robot_hits(self, obstacles, links, margin_m):
         """A link (of `links`, default all) within margin_m of the obstacles, or None. obstacles: the planning

@@ -184,6 +184,7 @@ class _Plan:
     release_yaw: float = 0.0               # the fingers' closing yaw at the release (base at carry_yaw)
     support_z: float = 0.0                 # top of what the held object should come to rest on
     torso_first: bool = False              # the torso rises before the base turns to carry_yaw (_turn_lift)
+    open_in_transit: bool = True           # the fingers open on the way over the object (else once above it)
 
 
 class PickPlaceExecutor:
@@ -517,7 +518,15 @@ class PickPlaceExecutor:
         for _, _, flip, _, q_above, down, final in candidates[:3]:
             self.planner.check_deadline("planning the approach")
             with self.planner.at_yaw(yaw):
-                approach = self.planner.plan_path(arm, ready, q_above, obstacles, cloud, max_iterations=300)
+                # the fingers open on the way over (no time lost to opening them), when the open fingers clear
+                # the map: fully open they reach 4.5 cm each side of the tool, and closed-finger transits 1.5 cm
+                # over a standing book's top swept it off the table (layouts_bench layout 46)
+                with self.planner.at_opening(arm, plan.opening):
+                    approach = self.planner.plan_path(arm, ready, q_above, obstacles, cloud, max_iterations=300)
+                open_in_transit = approach is not None
+                if approach is None:                     # else closed over, opened above the object
+                    approach = self.planner.plan_path(arm, ready, q_above, obstacles, cloud, max_iterations=300)
+                    self.log.debug("approach: no way over with the fingers open; opening them above the object")
                 if approach is None:
                     continue
                 lift = [final[-1]] + final[::-1][1:] + down[::-1][1:]
@@ -534,7 +543,7 @@ class PickPlaceExecutor:
             over_box, lower, slot, torso, home, carry_yaw, release_yaw, support_z, torso_first = carry
             return _Plan(plan, yaw, unfold, approach + down[1:], [down[-1]] + final[1:], lift, over_box, lower, home,
                          slot, _box_key(box), torso, carry_yaw, len(approach), box, release_yaw, support_z,
-                         torso_first)
+                         torso_first, open_in_transit)
         return None
 
     def _draw_in(self, arm, q_above, above, yaw, hang, length, radius_m=DRAW_IN_RADIUS_M):
@@ -889,12 +898,15 @@ class PickPlaceExecutor:
         attempt = 0
         while True:
             out.grasp, out.attempts = plan.grasp, attempt + 1
-            self.robot.command_gripper(arm, plan.grasp.opening)
+            if plan.open_in_transit:
+                self.robot.command_gripper(arm, plan.grasp.opening)
             # over the object along the planned path (high above the table: the way down to it starts as high as
             # the arm reaches), then straight down to just above it
             transit = plan.approach[:plan.transit]
             yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + transit[1:], self.transit_speed,
                                     free=True)
+            if not plan.open_in_transit:
+                yield from self.mover.gripper(arm, plan.grasp.opening, max_s=1.0)
             yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + plan.approach[len(transit):],
                                     self.descend_speed, free=True)
             yield from self._follow(arm, plan.descend, self.approach_speed, free=True)
