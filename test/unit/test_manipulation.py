@@ -354,6 +354,25 @@ def test_planning_comes_before_any_motion_and_off_the_simulator(scene1, scene1_m
     assert out is None or not out.success
 
 
+def test_the_way_home_from_a_grasp_starts_straight_up_to_where_the_map_is_clear(scene1, scene1_map):
+    """From low over the table (a grasp that closed on nothing) the way home first rises straight up, the gripper
+    as it is, to where the arm and a turn of the base clear the map: turned home from the grasp, an arm had swept
+    a standing book off the table (--course-fixtures layout 50)."""
+    sim, truth, executor = scene1
+    plan = _first_plan(executor, sim, scene1_map, tuple(truth["soap2"]), "left", LEFT_BOX)
+    state = executor._planning_state()
+    state.update(zip(sim.robot.arm_joint_names("left"), plan.descend[-1]))        # at the grasp
+    kind, (_, rise, _) = executor._plan_home("left", state, executor._homed(scene1_map))
+    poses = executor.planner.tool_poses("left", rise)
+    xyz = np.array([position for position, _ in poses])
+    assert kind == "fold" and len(rise) > 1
+    assert np.all(np.diff(xyz[:, 2]) > 0.01) and np.ptp(xyz[:, :2], axis=0).max() < 0.01
+    np.testing.assert_allclose([orientation for _, orientation in poses], [poses[0][1]] * len(poses), atol=0.02)
+    obstacles = executor.world.obstacles
+    assert executor.planner.turn_clear("left", rise[-1], 0.0, 0.0, obstacles, margin_m=0.015)
+    assert not executor.planner.turn_clear("left", rise[0], 0.0, 0.0, obstacles, margin_m=0.015)
+
+
 def test_pick_soap2_into_the_left_box_from_true_surface_centroid(scene1, scene1_map):
     """One real pick: soap2 (scene 1, red -> left arm, left box), arm driven by its motors, joints within their
     limits and speeds (no teleport), nothing else disturbed, under 25 s simulated."""

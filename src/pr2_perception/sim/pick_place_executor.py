@@ -1145,7 +1145,9 @@ class PickPlaceExecutor:
                 path = ("straight", None)
             kind, data = path
             if kind == "fold":
-                unfold, to_ready = data
+                unfold, rise, to_ready = data
+                if len(rise) > 1:
+                    yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + rise[1:], self.lift_speed)
                 if abs(self.robot.world_yaw() - home) > 0.005:
                     yield from self._turn_holding(arm, home)
                 yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm)] + to_ready[1:],
@@ -1163,9 +1165,15 @@ class PickPlaceExecutor:
         out.phases["home"] = out.phases.get("home", 0.0) + self.sim.sim_time_s - t
 
     def _plan_home(self, arm, state, cmap):
-        """("fold", (unfold, path to its ready pose at yaw 0)) or None; never fails for lack of time."""
+        """("fold", (unfold, rise, path to its ready pose at yaw 0)) or None; never fails for lack of time. rise:
+        straight up from where the arm is (at the base yaw it is at) when it is in the map's margin there, as at a
+        grasp that did not hold (the fingers beside the table's voxels): planned from there, every way home had
+        left the start and the arm went straight back, sweeping a standing book off the table
+        (--course-fixtures layout 50)."""
         self._load_world(state, cmap)
         here = [state[n] for n in self.robot.arm_joint_names(arm)]
+        rise = self._rise_clear(arm, here, state.get("world_joint", 0.0))
+        here = rise[-1]
         with self.planner.at_yaw(0.0):
             saved = self.planner._save(arm)
             self.planner._set(arm, REST[arm])
@@ -1176,7 +1184,29 @@ class PickPlaceExecutor:
             if unfold is None:
                 return None
             path = self.planner.plan_path(arm, here, list(unfold.ready), self.world.obstacles, max_iterations=400)
-        return ("fold", (unfold, path or [here, list(unfold.ready)]))
+        if path is None:
+            self.log.debug("%s arm: no planned way to the ready pose; going straight there", arm)
+        return ("fold", (unfold, rise, path or [here, list(unfold.ready)]))
+
+    def _rise_clear(self, arm, q, yaw, step_m=0.03):
+        """q and the configurations straight up from it (the gripper as it is), up to the first that is clear of
+        the map and from which the base turns home clear of it (the map, the arm there, at every yaw on the way):
+        [q] when q is; the whole way up to the highest carry height (or as high as the arm gets) when none is. yaw:
+        the base's, relative to the home yaw (the planner's world is loaded there)."""
+        obstacles = self.world.obstacles
+
+        def clear(c):
+            return (self.planner.path_clear(arm, [c], obstacles)[0]
+                    and self.planner.turn_clear(arm, c, yaw, 0.0, obstacles, margin_m=0.015))
+
+        if clear(q):
+            return [q]
+        position, orientation = self.planner.tool_poses(arm, [q])[0]
+        top = max(max(CARRY_HEIGHTS), position[2])
+        up = interpolate_poses(position, (position[0], position[1], top), step_m)[1:]
+        chain = [q] + self.planner.ik_chain(arm, q, [(w, orientation) for w in up], partial=True,
+                                            seed_is_on_path=True, max_joint_step=0.25)
+        return next((chain[:k + 1] for k in range(1, len(chain)) if clear(chain[k])), chain)
 
     def _settle(self, max_time_s):
         waited = 0.0
