@@ -138,6 +138,23 @@ def test_grasp_opening_shrinks_for_a_close_neighbour():
     assert plan.opening < 0.09 or line_angle_error(plan.yaw, math.pi / 2) < 1e-6
 
 
+def test_when_both_grasps_meet_a_neighbour_the_one_meeting_less_goes_first():
+    """A small object between a tall box close beside it along its narrow side's closing direction (x) and a
+    lower one farther off across it (y): neither grasp clears the neighbours, and the one whose jaws meet fewer
+    of their points is tried first, though it is not across the narrow side."""
+    target = box_cluster((0.03, 0.035, 0.11), 0.0, centre=(0.5, 0.0))
+    near = box_cluster((0.05, 0.2, 0.12), 0.0, centre=(0.56, 0.0))       # 1.0 cm beyond the object's far face
+    far = box_cluster((0.2, 0.02, 0.06), 0.0, centre=(0.5, 0.075))       # a low box across y
+    est = G.ObjectEstimate(True, np.array([0.5, 0.0]), 0.72, 0.61, 0.0, 0.03, 0.035, target,
+                           np.vstack([near, far]))
+    first, second = G.grasp_candidates(est)
+    assert 0 < first.collisions < second.collisions
+    assert line_angle_error(first.yaw, math.pi / 2) < 1e-6              # across y, not across the narrow side
+    alone = G.ObjectEstimate(True, np.array([0.5, 0.0]), 0.72, 0.61, 0.0, 0.03, 0.035, target, near)
+    assert line_angle_error(G.grasp_candidates(alone)[0].yaw, math.pi / 2) < 1e-6 and \
+        G.grasp_candidates(alone)[0].collisions == 0                    # clear of everything still goes first
+
+
 def test_gripper_constants_match_the_urdf():
     sim = Simulator()
     try:

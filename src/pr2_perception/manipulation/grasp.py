@@ -381,16 +381,19 @@ def _axis_plan(estimate: ObjectEstimate, yaw, opening_step_m) -> Optional[GraspP
 
 def grasp_candidates(estimate: ObjectEstimate, grasp_yaw=None, opening_step_m=0.005):
     """The grasps of a perceived object, best first: across its narrow side (or grasp_yaw if given) and across
-    its long side when that fits too; one whose open fingers would sweep no obstacle point goes first. Empty when
-    neither side fits the gripper. A grasp that closes on nothing is retried with the next."""
+    its long side when that fits too; one whose open fingers would sweep no obstacle point goes first, and when
+    both would, the one sweeping fewer (a glue bottle half hidden behind a book, seen 2 cm wide, was grasped with
+    its 135 points of the soap beside it in the jaws' way rather than 13 the other way round, and the jaw pushed
+    the soap: scene 3 reversed, seed 1). Empty when neither side fits the gripper. A grasp that closes on nothing
+    is retried with the next."""
     yaws = [estimate.yaw if grasp_yaw is None else wrap_half_turn(grasp_yaw)]
     yaws.append(wrap_half_turn(yaws[0] + math.pi / 2))
     ranked = []
     for rank, yaw in enumerate(yaws):
         plan = _axis_plan(estimate, yaw, opening_step_m)
         if plan is not None:
-            ranked.append((plan.collisions > 0, rank, plan))
-    return [plan for _, _, plan in sorted(ranked, key=lambda c: (c[0], c[1]))]
+            ranked.append(((0, rank) if plan.collisions == 0 else (1, plan.collisions, rank), plan))
+    return [plan for _, plan in sorted(ranked, key=lambda c: c[0])]
 
 
 def plan_grasp(estimate: ObjectEstimate, grasp_yaw=None, opening_step_m=0.005) -> Optional[GraspPlan]:
