@@ -383,7 +383,7 @@ def grasp_candidates(estimate: ObjectEstimate, grasp_yaw=None, opening_step_m=0.
     """The grasps of a perceived object, best first: across its narrow side (or grasp_yaw if given) and across
     its long side when that fits too; one whose open fingers would sweep no obstacle point goes first, and when
     both would, the one sweeping fewer (a glue bottle half hidden behind a book, seen 2 cm wide, was grasped with
-    its 135 points of the soap beside it in the jaws' way rather than 13 the other way round, and the jaw pushed
+    135 of the soap's points in the jaws' way rather than 13 the other way round, and the jaw pushed
     the soap: scene 3 reversed, seed 1). Empty when neither side fits the gripper. A grasp that closes on nothing
     is retried with the next."""
     yaws = [estimate.yaw if grasp_yaw is None else wrap_half_turn(grasp_yaw)]

@@ -519,8 +519,9 @@ class PickPlaceExecutor:
             self.planner.check_deadline("planning the approach")
             with self.planner.at_yaw(yaw):
                 # the fingers open on the way over (no time lost to opening them), when the open fingers clear
-                # the map: fully open they reach 4.5 cm each side of the tool, and closed-finger transits 1.5 cm
-                # over a standing book's top swept it off the table (layouts_bench layout 46)
+                # the map: fully open they reach 4.5 cm each side of the tool, and a transit planned for closed
+                # fingers, 1.5 cm over a standing book's top, swept it off the table as they opened (layouts_bench
+                # layout 46)
                 with self.planner.at_opening(arm, plan.opening):
                     approach = self.planner.plan_path(arm, ready, q_above, obstacles, cloud, max_iterations=300)
                 open_in_transit = approach is not None
