@@ -9,7 +9,9 @@ PickPlaceExecutor. Scored from the simulator's final state: pick-list items in t
 95% Wilson interval: over ~190 items it is some percent wide), dropped (objects held, then in no box and off the
 table at the end: let go outside, lost on the way, or pushed out after they were placed), knocked over (another
 object moved > 2 cm or left the table), unreachable, grasp failures (nothing grasped, or lost in the lift straight
-up from the grasp, back where it stood), simulated seconds per pick.
+up from the grasp, back where it stood), simulated seconds per pick. A dropped object that a link of the arm other
+than the gripper's touched (ground truth: contacts) is listed with those links: the arm, not the release, may have
+put it out of the box.
 
     python3 bench/layouts_bench.py [--layouts 30] [--first-seed 0 | --seeds S ...] [--models-dir DIR]
                                    [--course-fixtures] [--model results/model.npz] [--budget 6.0] [-v]
@@ -25,6 +27,7 @@ import statistics
 import sys
 import tempfile
 import time
+from collections import defaultdict
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.normpath(os.path.join(HERE, ".."))
@@ -70,6 +73,14 @@ def run_world(scene, pick_list, dropboxes, recognizer, models_dirs, seed, scene_
     box_of = {item.name: f"dropbox_{next(b.name for b in dropboxes if b.group == item.group)}" for item in pick_list}
     with Simulator(models_dirs=models_dirs, seed=seed) as sim:
         sim.load_scene(scene)
+        arm_touched = defaultdict(set)           # object -> the robot's links other than the grippers' it touched
+
+        def watch():
+            for name in sim.object_names():
+                arm_touched[name] |= {link for link in sim.robot_links_touching(name)
+                                      if link.startswith(("left_", "right_")) and "gripper" not in link}
+
+        sim.step_listeners.append(watch)
         cmap = CollisionMap()
         look_around(sim, cmap)
         session = PickSession(scene_num, pick_list, dropboxes, max_attempts=max_attempts)
@@ -103,7 +114,8 @@ def run_world(scene, pick_list, dropboxes, recognizer, models_dirs, seed, scene_
     outside = ended_outside(final, held, final.get("table"))
     dropped = sorted(set(outside) | {o.picked_name or o.object_name for o in outcomes if o.dropped})
     return dict(items=len(pick_list), correct=len(correct), outcomes=outcomes, knocked=knocked,
-                dropped=len(dropped), moved_out=[n for n in outside if not any(
+                dropped=len(dropped), swept={n: sorted(arm_touched[n]) for n in dropped if arm_touched[n]},
+                moved_out=[n for n in outside if not any(
                     o.dropped and (o.picked_name or o.object_name) == n for o in outcomes)],
                 unreachable=sum(1 for o in outcomes if o.failure == "unreachable"),
                 grasp=sum(1 for o in outcomes if o.failure == "grasp"),
@@ -162,6 +174,8 @@ def main(argv=None):
         for o in r["outcomes"]:
             if not o.success:
                 print(f"{'':>14}- {o.object_name} ({o.arm}): {o.message}{rejected_note(o)}", flush=True)
+        for m, links in r["swept"].items():
+            print(f"{'':>14}- {m}: out of its box, touched by the arm ({', '.join(links)})", flush=True)
         for m in r["moved_out"]:
             print(f"{'':>14}- {m}: placed, then out of the box at the end (moved after it was let go)", flush=True)
         for m in r["missing"]:
@@ -175,7 +189,8 @@ def main(argv=None):
     low, high = wilson_interval(correct, items)
     print(f"\ntotal: {correct}/{items} pick-list items in the correct dropbox ({100.0 * correct / max(items, 1):.1f}%"
           f", 95% interval {100 * low:.1f}-{100 * high:.1f}%)"
-          f", {sum(r['dropped'] for r in rows)} dropped, {sum(len(r['knocked']) for r in rows)} knocked, "
+          f", {sum(r['dropped'] for r in rows)} dropped ({sum(len(r['swept']) for r in rows)} of them touched by the "
+          f"arm, not only the fingers), {sum(len(r['knocked']) for r in rows)} knocked, "
           f"{sum(r['unreachable'] for r in rows)} unreachable, {sum(r['grasp'] for r in rows)} grasp failures, "
           f"{sum(len(r['missing']) for r in rows)} never detected; sim time per pick median "
           f"{statistics.median(times) if times else float('nan'):.1f} s, max {max(times, default=float('nan')):.1f} s; "

@@ -104,6 +104,23 @@ def test_turning_moves_the_view():
         assert np.median(left.points[:, 1]) > 0.3 > np.median(ahead.points[:, 1])
 
 
+def test_step_listeners_see_which_robot_links_touch_an_object():
+    """Evaluation watching the world (layouts_bench: which arm links touched a dropped object): every step() calls
+    the listeners; robot_links_touching names the robot's links in contact with an object, none when apart."""
+    with Simulator(camera=CameraConfig(width=160, height=120, noise=False)) as sim:
+        sim.load_scene(1)
+        calls, seen = [], set()
+        sim.step_listeners.append(lambda: (calls.append(1), seen.update(sim.robot_links_touching("soap"))))
+        sim.step(0.05)
+        assert calls and not seen                       # on the table, away from the robot
+        body = sim.object_states()["soap"].body
+        elbow = sim.robot.link_pose("left_elbow_flex_link").position
+        p.resetBasePositionAndOrientation(body, elbow, (0, 0, 0, 1), physicsClientId=sim.client)
+        sim.step(1.0 / 240)
+        assert any(name.startswith("left_") for name in seen)
+        assert all(name in sim.robot.links or name == "base" for name in seen)
+
+
 def test_training_spawn_capture_delete():
     with Simulator(floor=False, camera=CameraConfig(width=320, height=240), seed=5) as sim:
         sizes = []

@@ -9,7 +9,7 @@ import logging
 import math
 import os
 from dataclasses import dataclass
-from typing import Dict, Optional, Tuple
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 import pybullet as p
@@ -164,6 +164,7 @@ class Simulator:
             self.training_body: Optional[int] = None
             self.training_light_fraction = float(training_light_fraction)
             self._training_light = None
+            self.step_listeners: List = []      # called after every step(): evaluation watching the world
         except Exception:
             p.disconnect(self.client)
             raise
@@ -239,6 +240,8 @@ class Simulator:
         for _ in range(steps):
             p.stepSimulation(physicsClientId=self.client)
         self.sim_time_s += steps * self.time_step_s
+        for listener in self.step_listeners:
+            listener()
 
     # --- ground truth (tests and evaluation only) ---
 
@@ -249,6 +252,13 @@ class Simulator:
             lo, hi = p.getAABB(body, physicsClientId=self.client)
             states[name] = BodyState(name, model, body, tuple(pos), tuple(orn), tuple(lo), tuple(hi))
         return states
+
+    def robot_links_touching(self, name) -> set:
+        """Names of the robot's links in contact with scene object `name` now."""
+        body = self._body_models[name][0]
+        index = {i: n for n, i in self.robot.links.items()}
+        return {index.get(c[3], "base") for c in p.getContactPoints(bodyA=self.robot.body, bodyB=body,
+                                                                      physicsClientId=self.client)}
 
     def object_names(self):
         """Names of the scene's objects (not fixtures), in scene order."""
