@@ -545,6 +545,22 @@ def test_an_arm_held_up_by_something_the_map_does_not_show_fails_and_goes_home()
         _arm_home(sim, "left")
 
 
+def test_an_arm_left_out_of_rest_is_named_when_the_other_finds_no_way_out():
+    """The left arm held short of its rest pose (as an item swept out of a box had held it, --course-fixtures
+    layout 29) and in the map's way: the right arm's pick fails before moving, and the reason names the left arm."""
+    with _alone("soap2", seed=3) as (sim, target, cmap):
+        sim.robot.set_arm_joints("left", [1.68, -0.26, 1.59, -2.15, 0.0, -2.1, 1.15])   # where layout 29's stopped
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        try:
+            out = executor.execute("soap2", "right", target, RIGHT_BOX, cmap)
+        finally:
+            executor.close()
+        assert not out.success and out.failure == "no path", out.message
+        assert "no collision-free way out of its rest pose" in out.message
+        assert "the left arm is 1.61 rad from its rest pose" in out.message     # its shoulder lift
+        assert not out.grasped and out.knocked == []
+
+
 def test_settling_stops_once_the_arm_has_stopped_short():
     """An arm that cannot get where it was sent (here: past a joint limit) is waited for until it stops moving,
     not for the whole max_s; one already there is not waited for."""

@@ -395,7 +395,10 @@ class PickPlaceExecutor:
         else:
             unfold = self._unfold_for(arm)
             if unfold is None:
-                raise _Abort(f"the {arm} arm has no collision-free way out of its rest pose in the collision map",
+                other = next(s for s in SIDES if s != arm)
+                off = max(abs(state[n] - v) for n, v in zip(self.robot.arm_joint_names(other), REST[other]))
+                why = f": the {other} arm is {off:.2f} rad from its rest pose" if off > BLOCKED_RAD else ""
+                raise _Abort(f"the {arm} arm has no collision-free way out of its rest pose in the collision map{why}",
                              "no path")
             ready = list(unfold.ready)
             with self.planner.at_yaw(0.0):            # turn towards the object's side of the shoulder first
@@ -1130,6 +1133,12 @@ class PickPlaceExecutor:
         yield from self.mover.turn(yaw0 + unfold.turn)
         yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm)] + [list(q) for q in unfold.path[-2::-1]]
                                      + [list(REST[arm])], speed_fraction=self.free_speed_fraction)
+        off = float(np.max(np.abs(np.subtract(self.robot.arm_joint_values(arm), REST[arm]))))
+        if off > BLOCKED_RAD:
+            # something the map does not show held it (an item swept out of the box, --course-fixtures layout
+            # 29): the other arm's picks are planned with this one where it is
+            self.log.warning("%s arm: held %.2f rad short of its rest pose while folding: something the collision "
+                             "map does not show is in the way", arm, off)
         yield from self.mover.turn(yaw0)
         self.robot.command_gripper(arm, 0.0)
 
