@@ -522,6 +522,15 @@ def _unseen_block(sim, half_extents, centre):
     p.createMultiBody(0, shape, basePosition=list(centre), physicsClientId=sim.client)
 
 
+def _execute_once(sim, name, arm, target, place, cmap, **kwargs):
+    """One pick by an executor of its own (tests do not time the planner), closed after."""
+    executor = PickPlaceExecutor(sim, planning_budget_s=None)
+    try:
+        return executor.execute(name, arm, target, place, cmap, **kwargs)
+    finally:
+        executor.close()
+
+
 def _first_plan(executor, sim, cmap, target, arm, place):
     """The plan the executor would make for this pick now (its _Plan: the slot, the box estimate)."""
     return executor._plan_pick(arm, executor._homed(target), executor._homed(place),
@@ -534,11 +543,7 @@ def test_an_arm_held_up_by_something_the_map_does_not_show_fails_and_goes_home()
     fails with the reason before anything else moves, the arm goes back to rest, nothing is knocked."""
     with _alone("soap2", seed=3) as (sim, target, cmap):
         _unseen_block(sim, (0.05, 0.05, 0.05), (-0.14, 0.41, 0.95))
-        executor = PickPlaceExecutor(sim, planning_budget_s=None)
-        try:
-            out = executor.execute("soap2", "left", target, LEFT_BOX, cmap)
-        finally:
-            executor.close()
+        out = _execute_once(sim, "soap2", "left", target, LEFT_BOX, cmap)
         assert not out.success and out.failure == "no path", out.message
         assert "left arm was blocked while leaving its rest pose" in out.message
         assert out.knocked == [] and not out.grasped
@@ -550,11 +555,7 @@ def test_an_arm_left_out_of_rest_is_named_when_the_other_finds_no_way_out():
     layout 29) and in the map's way: the right arm's pick fails before moving, and the reason names the left arm."""
     with _alone("soap2", seed=3) as (sim, target, cmap):
         sim.robot.set_arm_joints("left", [1.68, -0.26, 1.59, -2.15, 0.0, -2.1, 1.15])   # where layout 29's stopped
-        executor = PickPlaceExecutor(sim, planning_budget_s=None)
-        try:
-            out = executor.execute("soap2", "right", target, RIGHT_BOX, cmap)
-        finally:
-            executor.close()
+        out = _execute_once(sim, "soap2", "right", target, RIGHT_BOX, cmap)
         assert not out.success and out.failure == "no path", out.message
         assert "no collision-free way out of its rest pose" in out.message
         assert "the left arm is 1.61 rad from its rest pose" in out.message     # its shoulder lift
@@ -617,11 +618,7 @@ def test_a_pick_from_another_home_heading_is_the_same_pick_turned():
         world_map = np.vstack([cmap.surroundings[:, :3], to_world_frame(result.table, home)[:, :3]] + others)
         c, s = math.cos(home), math.sin(home)
         left_box = (c * LEFT_BOX[0] - s * LEFT_BOX[1], s * LEFT_BOX[0] + c * LEFT_BOX[1], LEFT_BOX[2])
-        executor = PickPlaceExecutor(sim, planning_budget_s=None)     # tests do not time the planner
-        try:
-            out = executor.execute("soap2", "left", tuple(truth["soap2"]), left_box, world_map, home_yaw=home)
-        finally:
-            executor.close()
+        out = _execute_once(sim, "soap2", "left", tuple(truth["soap2"]), left_box, world_map, home_yaw=home)
         assert out.success, out.message
         assert out.knocked == []
         states = sim.object_states()
