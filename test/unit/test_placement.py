@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from pr2_perception.manipulation.placement import SLOT_RANGE, DropboxEstimate, drop_slots, estimate_dropbox
+from pr2_perception.manipulation.placement import (SLENDER_RATIO, SLOT_RANGE, TIP_ROOM_FRACTION, DropboxEstimate,
+                                                   drop_slots, estimate_dropbox, placed_tops)
 
 PLACE = (0.0, 0.71, 0.605)
 
@@ -103,3 +104,44 @@ def test_box_frame_is_point_at_inverted():
     np.testing.assert_allclose(along, [0.2, -0.1], atol=1e-12)
     np.testing.assert_allclose(across, [-0.05, 0.08], atol=1e-12)
 
+
+def test_drop_slots_give_a_slender_item_room_to_tip():
+    # a standing book at the reachable end of a box (the executor's call): a squat item goes close beside it, a
+    # glue bottle as narrow keeps room to tip
+    book = [(0.21, 0.0, 0.057, 0.065, 0.204)]
+
+    def best_and_gap(height_m):
+        s = drop_slots(book, 0.026, 0.013, (-1.0, 1.0), 0.285, 0.145, turnable=True, reach_first=SLOT_RANGE,
+                       height_m=height_m)[0]
+        half_along, half_across = (0.013, 0.026) if s[3] else (0.026, 0.013)
+        return s, max(abs(s[0] - 0.21) - 0.057 - half_along, abs(s[1]) - 0.065 - half_across)
+
+    squat, gap = best_and_gap(0.02)
+    assert gap == pytest.approx(0.03, abs=0.011)                       # the plain clearance, beside the book
+    _, gap = best_and_gap(0.95 * SLENDER_RATIO * 0.026)                # taller than wide, but not slender
+    assert gap == pytest.approx(0.03, abs=0.011)
+    slender, gap = best_and_gap(0.126)
+    assert gap >= TIP_ROOM_FRACTION * (0.126 - 0.026) - 1e-9
+    assert slender[2] == 0.0                                           # on the floor, not on the book
+
+
+def test_placed_tops_cover_each_item_at_its_top():
+    box = DropboxEstimate((0.0, -0.71), math.pi / 2, 0.3, 0.15, 0.805, 0.605, 100, inner_floor_z=0.615)
+    assert placed_tops(box, []).shape == (0, 3)
+    pts = placed_tops(box, [(0.2, 0.0, 0.06, 0.08, 0.233), (-0.1, 0.05, 0.03, 0.03, 0.05)])
+    snack = pts[np.isclose(pts[:, 2], 0.615 + 0.233)]
+    along, across = box.to_box_frame(snack[:, :2])
+    assert along.min() == pytest.approx(0.14) and along.max() == pytest.approx(0.26)    # its whole footprint
+    assert across.min() == pytest.approx(-0.08) and across.max() == pytest.approx(0.08)
+    np.testing.assert_allclose(box.point_at(0.2, 0.0), (0.0, -0.51), atol=1e-12)        # the long side along y
+    assert np.sum(np.isclose(pts[:, 2], 0.615 + 0.05)) == len(pts) - len(snack) > 0
+
+
+def test_drop_slots_rank_last_where_the_item_would_stand_out_of_the_box():
+    # every slot is on something: a small tall item (0.15) at one end costs less to overlap than a wide low one
+    # (0.12), but the new item (0.10 tall) on it would stand with its middle above the rim (0.19 over the floor)
+    placed = [(-0.15, 0.0, 0.015, 0.015, 0.15), (0.05, 0.0, 0.15, 0.06, 0.12)]
+    _, _, under, _ = drop_slots(placed, 0.05, 0.05, (-0.2, 0.2), 0.2, 0.06, height_m=0.1)[0]
+    assert under == pytest.approx(0.12)
+    _, _, under, _ = drop_slots(placed, 0.05, 0.05, (-0.2, 0.2), 0.2, 0.06)[0]      # its height unknown
+    assert under == pytest.approx(0.15)

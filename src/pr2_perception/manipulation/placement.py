@@ -11,10 +11,21 @@ from scipy import ndimage
 # [-0.10, 0.22] reachable at the carry heights). Beyond it the executor turns the base towards the box; drop_slots()
 # ranks offsets per item, these first.
 SLOT_RANGE = (-0.10, 0.22)
+# A slender item (drop_slots: at least SLENDER_RATIO times as tall as its narrow side, a glue bottle) tips as it lands
+# on the floor or on what is under it; it keeps TIP_ROOM_FRACTION of its height over its narrow side from earlier
+# items. Giving the same room to every item taller than its narrow side (snack boxes, books) had lost an item in 3
+# of the first 9 built-in layouts, 2 of them dropped (layouts_bench layouts 0, 2 and 18).
+SLENDER_RATIO = 2.5
+TIP_ROOM_FRACTION = 0.5
+# What drop_slots adds to a slot where the item would rest with its middle above the box's rim (on what is there):
+# more than any overlap costs, so every slot where it ends lower comes first (a standing book let go on a biscuit
+# box fell out over the far wall: layouts_bench --course-fixtures layout 6)
+OUT_OF_BOX_COST = 100.0
 
 
 def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m=0.19,
-               step_m=0.01, clearance_m=0.03, wall_margin_m=0.02, min_apart_m=0.0, turnable=False, reach_first=None):
+               step_m=0.01, clearance_m=0.03, wall_margin_m=0.02, min_apart_m=0.0, turnable=False, reach_first=None,
+               height_m=0.0):
     """Where to release the next item in a dropbox, best first: (along, across) offsets from the box's centre (along
     its long side and across it) for an item whose footprint there is half_along x half_across, given the items
     already dropped [(along, across, half along, half across, height)].
@@ -25,16 +36,23 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
     reach_first (along; the gripper gets there without the base turning), then far from the middle along the box,
     then to its centre line: items pack from the ends, side by side where they fit, before any lands on another
     (layouts_bench --budget 0: 160 of 187 placed this way, 157 with the centre line first).
+    height_m, the item's own height: a slender one (SLENDER_RATIO) keeps TIP_ROOM_FRACTION of its height over its
+    narrow side from earlier items when that is more than clearance_m (a glue bottle let go 3 cm beside a standing
+    book had tipped onto it and come to rest across the rim: pick_place_bench scene 2, seed 1); a slot where it
+    would rest with its middle above the rim (depth_m over the floor), on what is there, costs OUT_OF_BOX_COST more.
     Across, a footprint keeps wall_margin_m more from the walls than half_interior_across
     says (a box estimated from its points comes out ~2 cm wider than it is). turnable: the item may also go in a
     quarter turn round (its footprint half_across x half_along). min_apart_m > 0 keeps only offsets that far from
     every better one the same way round (distinct places to try). Returns [(along, across, top of what is under it,
     above the box's floor, turned a quarter turn)]."""
+    narrow = 2 * min(half_along, half_across)
+    if height_m >= SLENDER_RATIO * narrow:
+        clearance_m = max(clearance_m, TIP_ROOM_FRACTION * (height_m - narrow))
     grids = [_slot_grid(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m,
-                        step_m, clearance_m, wall_margin_m)]
+                        step_m, clearance_m, wall_margin_m, height_m)]
     if turnable:
         grids.append(_slot_grid(placed, half_across, half_along, slot_range, half_interior, half_interior_across,
-                                depth_m, step_m, clearance_m, wall_margin_m))
+                                depth_m, step_m, clearance_m, wall_margin_m, height_m))
     x, y, cost, under = (np.concatenate([g[k] for g in grids]) for k in range(4))
     turned = np.concatenate([np.full(len(g[0]), k == 1) for k, g in enumerate(grids)])
     far = np.zeros(len(x)) if reach_first is None else ((x < reach_first[0] - 1e-9) | (x > reach_first[1] + 1e-9))
@@ -48,8 +66,21 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
     return slots
 
 
+def placed_tops(box, placed, step_m=0.02):
+    """Points over the footprints of items already dropped in `box` (a DropboxEstimate; placed as drop_slots takes
+    it), at their tops: (N,3), world frame. What the collision map, made before they were dropped, does not show."""
+    pts = []
+    for along, across, half_along, half_across, height in placed:
+        a, c = (np.append(np.arange(m - h, m + h, step_m), m + h) for m, h in ((along, half_along),
+                                                                            (across, half_across)))
+        a, c = (g.ravel() for g in np.meshgrid(a, c, indexing="ij"))
+        x, y = box.point_at(a, c)
+        pts.append(np.column_stack([x, y, np.full(len(a), box.inner_floor_z + height)]))
+    return np.vstack(pts) if pts else np.zeros((0, 3))
+
+
 def _slot_grid(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m, step_m,
-               clearance_m, wall_margin_m):
+               clearance_m, wall_margin_m, height_m):
     """drop_slots' candidate offsets for one footprint: along, across, cost, top of what is under each."""
     lo = max(slot_range[0], -half_interior + half_along)
     hi = min(slot_range[1], half_interior - half_along)
@@ -67,6 +98,7 @@ def _slot_grid(placed, half_along, half_across, slot_range, half_interior, half_
         near = np.clip(along + clearance_m, 0.0, None) * np.clip(across + clearance_m, 0.0, None)
         cost += near * (height + (10.0 if height > depth_m - 0.02 else 0.0))
         under = np.where((along > 0) & (across > 0), np.maximum(under, height), under)
+    cost += np.where(under + 0.5 * height_m > depth_m, OUT_OF_BOX_COST, 0.0)
     return x, y, cost, under
 
 
