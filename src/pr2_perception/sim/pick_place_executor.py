@@ -52,7 +52,7 @@ import pybullet as p
 from ..evaluation.outcomes import in_dropbox, knocked_objects
 from ..manipulation import grasp as G
 from ..manipulation.collision_map import thin
-from ..manipulation.placement import SLOT_RANGE, drop_slots, estimate_dropbox
+from ..manipulation.placement import SLOT_RANGE, drop_slots, estimate_dropbox, placed_tops
 from ..perception.views import to_heading_frame
 from .motion import ArmMover, ArmPlanner, PlanningTimeout, densify, interpolate_poses, polar_route
 from .planning_world import PlanningWorld
@@ -684,12 +684,17 @@ class PickPlaceExecutor:
         radius = 0.5 * length
         half_along, half_across = footprint
         ranked = drop_slots(self._placed[key], half_along, half_across, (-1.0, 1.0), box.inner_half_long(),
-                            box.inner_half_short(), min_apart_m=0.03, turnable=True, reach_first=SLOT_RANGE)
+                            box.inner_half_short(), min_apart_m=0.03, turnable=True, reach_first=SLOT_RANGE,
+                            height_m=height)
         # the best six, then the best on the centre line (the easiest reach: in the challenge world's boxes the
         # best six were all out of reach), then the best within SLOT_RANGE (no turn)
         near = [s for s in ranked if SLOT_RANGE[0] - 1e-9 <= s[0] <= SLOT_RANGE[1] + 1e-9]
         slots = list(dict.fromkeys(ranked[:6] + [s for s in ranked if s[1] == 0.0][:6] + near[:6]))
         pts = self._map_points
+        # what earlier releases left standing out of this box, as remembered: the map was made before them (a
+        # biscuit box carried at the map's height met a snack box standing 4 cm over the rim, was let go on it and
+        # fell onto the robot's base: layouts_bench --course-fixtures layout 47)
+        placed = G.HeightMap(placed_tops(box, self._placed[key]))
         near_box = pts[np.hypot(pts[:, 0] - box.centre[0], pts[:, 1] - box.centre[1]) < box.half_long + 0.2]
         options, turn_ok = [], {}
         for rank, (offset, side, under_top, turned) in enumerate(slots):
@@ -705,7 +710,7 @@ class PickPlaceExecutor:
                 with self.planner.at_yaw(carry_yaw):
                     shapes = self._route_shapes(arm, start[:2], drop)
                 for xy, route_length in shapes:
-                    top = self._heights.sweep_top(xy[:-1], radius)
+                    top = max(self._heights.sweep_top(xy[:-1], radius), placed.sweep_top(xy[:-1], radius))
                     carry_z = max(start[2], box.rim_z + CARRY_CLEARANCE_M + hang, top + CARRY_CLEARANCE_M + hang)
                     for extra in (0.0, RELEASE_TORSO_EXTRA_M):
                         options.append(((rank, carry_yaw != 0.0, extra, round(carry_z, 2), route_length),
@@ -773,7 +778,7 @@ class PickPlaceExecutor:
                         self._why["carry hits map"] += 1
                         chain = None
                     if chain is None:                    # the straight-in-joint-space way, checked as it goes
-                        chain = self._joint_carry(arm, q_start, reach[end], hang, radius)
+                        chain = self._joint_carry(arm, q_start, reach[end], hang, radius, placed)
                     if chain is None:
                         self._why["carry ik"] += 1
                         continue
@@ -842,10 +847,11 @@ class PickPlaceExecutor:
                                  margin_m=RELEASE_MARGIN_M, sweep_up_m=carry_z - release_z)
         return hits > MAP_HIT_TOLERANCE
 
-    def _joint_carry(self, arm, q_start, q_over, hang, radius, max_tilt_rad=0.5, step_rad=0.05):
+    def _joint_carry(self, arm, q_start, q_over, hang, radius, placed, max_tilt_rad=0.5, step_rad=0.05):
         """A joint path from q_start to q_over (straight, else RRT round the map's obstacles) along which the
         gripper stays within max_tilt_rad of pointing down and the held object passes over everything the map
-        shows with CARRY_CLEARANCE_M to spare; its configurations every step_rad, or None."""
+        shows, and the `placed` HeightMap, with CARRY_CLEARANCE_M to spare; its configurations every step_rad, or
+        None."""
         path = self.planner.plan_path(arm, q_start, q_over, self.world.obstacles, margin_m=0.005, max_iterations=150)
         if path is None:
             return None
@@ -854,7 +860,8 @@ class PickPlaceExecutor:
             approach = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)[:, 0]
             if math.acos(max(-1.0, min(1.0, -approach[2]))) > max_tilt_rad:
                 return None
-            if self._heights.sweep_top([(x, y)], radius) > z - hang - CARRY_CLEARANCE_M:
+            if max(self._heights.sweep_top([(x, y)], radius), placed.sweep_top([(x, y)], radius)) > \
+                    z - hang - CARRY_CLEARANCE_M:
                 return None
         return qs
 
