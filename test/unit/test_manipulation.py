@@ -522,6 +522,14 @@ def _unseen_block(sim, half_extents, centre):
     p.createMultiBody(0, shape, basePosition=list(centre), physicsClientId=sim.client)
 
 
+def _unknown_plate(sim, box, height_m=0.13):
+    """A plate the map does not show, over the whole of a dropbox (long side along x) height_m above its floor. 12 cm
+    up and short of the box's ends, it had left a biscuit box on it with its middle 1 mm over the rim, and room at the
+    ends: whether the box counted as full came down to the grasp yaw."""
+    half_z = (box.inner_floor_z + height_m - box.floor_z) / 2
+    _unseen_block(sim, (box.inner_half_long() - 0.005, 0.28, half_z), (*box.centre, box.floor_z + half_z))
+
+
 def _execute_once(sim, name, arm, target, place, cmap, **kwargs):
     """One pick by an executor of its own (tests do not time the planner), closed after."""
     executor = PickPlaceExecutor(sim, planning_budget_s=None)
@@ -735,8 +743,7 @@ def test_an_object_that_hangs_from_one_finger_when_it_touches_is_let_go_there():
     with _alone("biscuits", seed=2) as (sim, target, cmap):
         executor = PickPlaceExecutor(sim, planning_budget_s=None)
         box = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX).box
-        half_z = (box.inner_floor_z + 0.12 - box.floor_z) / 2
-        _unseen_block(sim, (0.14, 0.28, half_z), (*box.centre, box.floor_z + half_z))
+        _unknown_plate(sim, box)
         touch, hold = executor._touch_monitor, executor._holding
         failed = []
 
@@ -762,15 +769,14 @@ def test_an_object_that_hangs_from_one_finger_when_it_touches_is_let_go_there():
 
 
 def test_an_object_the_box_has_no_room_for_is_put_back():
-    """A plate the executor does not know of fills the box 12 cm above its floor: every slot tried, the biscuit box
+    """A plate the executor does not know of fills the box 13 cm above its floor: every slot tried, the biscuit box
     touches down on it with its middle above the rim; it is put back where it was picked, the pick fails as
     "box full" (not a drop), and the arm goes home."""
     with _alone("biscuits", seed=2) as (sim, target, cmap):
         start = sim.object_states()["biscuits"].position
         executor = PickPlaceExecutor(sim, planning_budget_s=None)
         box = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX).box
-        half_z = (box.inner_floor_z + 0.12 - box.floor_z) / 2
-        _unseen_block(sim, (0.14, 0.28, half_z), (*box.centre, box.floor_z + half_z))
+        _unknown_plate(sim, box)
         try:
             out = executor.execute("biscuits", "right", target, RIGHT_BOX, cmap)
         finally:

@@ -145,3 +145,17 @@ def test_drop_slots_rank_last_where_the_item_would_stand_out_of_the_box():
     assert under == pytest.approx(0.12)
     _, _, under, _ = drop_slots(placed, 0.05, 0.05, (-0.2, 0.2), 0.2, 0.06)[0]      # its height unknown
     assert under == pytest.approx(0.15)
+
+
+def test_drop_slots_in_box_only_leave_out_every_slot_standing_out_of_the_box():
+    # the whole box under a plate 0.15 over its floor: a 0.10 tall item on it has its middle above the rim (0.19 over
+    # the floor), every slot is on it; a 0.05 tall item on it is in the box
+    placed = [(0.0, 0.0, 0.3, 0.1, 0.15)]
+    assert drop_slots(placed, 0.05, 0.05, (-0.2, 0.2), 0.2, 0.06, height_m=0.1)            # ranked last, still there
+    assert drop_slots(placed, 0.05, 0.05, (-0.2, 0.2), 0.2, 0.06, height_m=0.1, in_box_only=True) == []
+    low = drop_slots(placed, 0.05, 0.05, (-0.2, 0.2), 0.2, 0.06, height_m=0.05, in_box_only=True)
+    assert low and all(under == pytest.approx(0.15) for _, _, under, _ in low)
+    # a free end: the tall item's slots are all there
+    placed = [(0.05, 0.0, 0.15, 0.1, 0.15)]
+    free = drop_slots(placed, 0.05, 0.05, (-0.2, 0.2), 0.2, 0.06, height_m=0.1, in_box_only=True)
+    assert free and all(under == 0.0 and along <= -0.15 + 1e-9 for along, _, under, _ in free)

@@ -25,7 +25,7 @@ OUT_OF_BOX_COST = 100.0
 
 def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m=0.19,
                step_m=0.01, clearance_m=0.03, wall_margin_m=0.02, min_apart_m=0.0, turnable=False, reach_first=None,
-               height_m=0.0):
+               height_m=0.0, in_box_only=False):
     """Where to release the next item in a dropbox, best first: (along, across) offsets from the box's centre (along
     its long side and across it) for an item whose footprint there is half_along x half_across, given the items
     already dropped [(along, across, half along, half across, height)].
@@ -39,7 +39,9 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
     height_m, the item's own height: a slender one (SLENDER_RATIO) keeps TIP_ROOM_FRACTION of its height over its
     narrow side from earlier items when that is more than clearance_m (a glue bottle let go 3 cm beside a standing
     book had tipped onto it and come to rest across the rim: pick_place_bench scene 2, seed 1); a slot where it
-    would rest with its middle above the rim (depth_m over the floor), on what is there, costs OUT_OF_BOX_COST more.
+    would rest with its middle above the rim (depth_m over the floor), on what is there, costs OUT_OF_BOX_COST more,
+    or is left out with in_box_only (a new slot after the item touched down standing out of the box: one standing
+    out again had been let go on what it touched, above the rim).
     Across, a footprint keeps wall_margin_m more from the walls than half_interior_across
     says (a box estimated from its points comes out ~2 cm wider than it is). turnable: the item may also go in a
     quarter turn round (its footprint half_across x half_along). min_apart_m > 0 keeps only offsets that far from
@@ -55,6 +57,9 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
                                 depth_m, step_m, clearance_m, wall_margin_m, height_m))
     x, y, cost, under = (np.concatenate([g[k] for g in grids]) for k in range(4))
     turned = np.concatenate([np.full(len(g[0]), k == 1) for k, g in enumerate(grids)])
+    if in_box_only:
+        keep = ~_stands_out(under, height_m, depth_m)
+        x, y, cost, under, turned = x[keep], y[keep], cost[keep], under[keep], turned[keep]
     far = np.zeros(len(x)) if reach_first is None else ((x < reach_first[0] - 1e-9) | (x > reach_first[1] + 1e-9))
     order = np.lexsort((np.round(np.abs(y), 8), -np.round(np.abs(x), 8), far, np.round(cost, 8)))
     slots = []
@@ -98,8 +103,13 @@ def _slot_grid(placed, half_along, half_across, slot_range, half_interior, half_
         near = np.clip(along + clearance_m, 0.0, None) * np.clip(across + clearance_m, 0.0, None)
         cost += near * (height + (10.0 if height > depth_m - 0.02 else 0.0))
         under = np.where((along > 0) & (across > 0), np.maximum(under, height), under)
-    cost += np.where(under + 0.5 * height_m > depth_m, OUT_OF_BOX_COST, 0.0)
+    cost += np.where(_stands_out(under, height_m, depth_m), OUT_OF_BOX_COST, 0.0)
     return x, y, cost, under
+
+
+def _stands_out(under, height_m, depth_m):
+    """An item height_m tall resting on `under` (over the floor) has its middle above a box depth_m deep."""
+    return under + 0.5 * height_m > depth_m
 
 
 @dataclass(frozen=True)

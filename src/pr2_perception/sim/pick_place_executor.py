@@ -659,13 +659,13 @@ class PickPlaceExecutor:
         return shapes
 
     def _plan_carry(self, arm, q_start, above, yaw, pick_yaw, box, hang, length, height, unfold, footprint, opening,
-                    budget=8):
+                    budget=8, in_box_only=False):
         """From above the object (the arm at q_start, the tool at `above` with the gripper at `yaw`, the base turned
         to pick_yaw, torso down) to a free slot of the dropbox and down into it, and back to the ready pose:
         (carry, lower, slot, torso lift, home, carry yaw, the fingers' yaw there, the top of what is under the
         slot), or None. footprint: the held object's (half along, half
         across) the box when the fingers close across it; slot: what it leaves in the box (along, across, half
-        along, half across, height: placement.drop_slots).
+        along, half across, height: placement.drop_slots); in_box_only: no slot where it would stand out of the box.
 
         The object goes in with the fingers closing across the box or, a quarter turn round, along it (the gripper
         pointing down reaches higher and further over a box beside the robot that way). The carry is made with the
@@ -685,7 +685,7 @@ class PickPlaceExecutor:
         half_along, half_across = footprint
         ranked = drop_slots(self._placed[key], half_along, half_across, (-1.0, 1.0), box.inner_half_long(),
                             box.inner_half_short(), min_apart_m=0.03, turnable=True, reach_first=SLOT_RANGE,
-                            height_m=height)
+                            height_m=height, in_box_only=in_box_only)
         # the best six, then the best on the centre line (the easiest reach: in the challenge world's boxes the
         # best six were all out of reach), then the best within SLOT_RANGE (no turn)
         near = [s for s in ranked if SLOT_RANGE[0] - 1e-9 <= s[0] <= SLOT_RANGE[1] + 1e-9]
@@ -1078,7 +1078,8 @@ class PickPlaceExecutor:
 
     def _plan_release_again(self, arm, plan, perceived, state):
         """A carry from where the arm holds the object over the box (state) to another slot, as _plan_carry
-        plans the first: the plan with it, or None."""
+        plans the first but none where it would stand out of the box (it has just touched down doing that): the
+        plan with it, or None."""
         self.world.sync(state)
         q = [state[n] for n in self.robot.arm_joint_names(arm)]
         with self.planner.at_yaw(plan.carry_yaw), self.planner.at_torso(0.0):
@@ -1086,7 +1087,7 @@ class PickPlaceExecutor:
         carry = self._plan_carry(arm, q, above, plan.release_yaw, plan.carry_yaw, plan.box,
                                  plan.grasp.position[2] - perceived.table_z, max(perceived.estimate.length, 0.03),
                                  perceived.estimate.height, plan.unfold, _footprint(perceived.estimate, plan.grasp),
-                                 G.opening_for(plan.grasp.mode, plan.grasp.expected_width))
+                                 G.opening_for(plan.grasp.mode, plan.grasp.expected_width), in_box_only=True)
         if carry is None:
             return None
         carry_path, lower, slot, torso, home, carry_yaw, release_yaw, support_z, torso_first = carry
