@@ -65,6 +65,17 @@ def test_grasp_yaw_across_the_narrow_side(yaw):
     assert line_angle_error(G.grasp_yaw_from_cluster(pts), yaw + math.pi / 2) < 0.05
 
 
+@pytest.mark.parametrize("yaw", [0.3, math.pi / 4, -1.0])
+def test_grasp_yaw_of_a_near_square_face_is_square_to_its_sides(yaw):
+    # a sticky-notes pad (0.058 x 0.061): its principal axes are arbitrary, its narrowest direction is not; across
+    # either side it fits the narrow pads, so there are two grasps to choose from
+    pts = box_cluster((0.058, 0.061, 0.116), yaw, spacing=0.003, noise=0.001)
+    grasp_yaw = G.grasp_yaw_from_cluster(pts)
+    assert min(line_angle_error(grasp_yaw, yaw), line_angle_error(grasp_yaw, yaw + math.pi / 2)) < 0.05
+    width, length, _ = G.extents_along(pts[:, :2], grasp_yaw)
+    assert max(width, length) < 0.066
+
+
 def test_grasp_yaw_range_and_xyzrgb_input():
     pts = box_cluster((0.05, 0.12, 0.1), 0.3)
     pts4 = np.column_stack([pts, np.zeros(len(pts))]).astype(np.float32)
@@ -474,7 +485,7 @@ def test_a_tall_object_is_turned_back_over_its_neighbours_with_the_torso_up():
     where it stood and the snack box ends in the left box."""
     spec = dataclasses.replace(SceneSpec.load(1), objects=(
         Placement(name="snacks", model="snacks", position=(0.72, -0.30, 0.61), yaw=0.3),
-        Placement(name="book", model="book", position=(0.76, -0.02, 0.61), yaw=0.0)))
+        Placement(name="book", model="book", position=(0.72, -0.10, 0.61), yaw=0.0)))
     with Simulator(seed=1) as sim:
         sim.load_scene(spec)
         truth = true_surface_centroids(sim, sim.object_names())
@@ -489,7 +500,7 @@ def test_a_tall_object_is_turned_back_over_its_neighbours_with_the_torso_up():
         assert out.success, out.message
         assert out.knocked == [] and out.base_yaw < 0
         states = sim.object_states()
-        assert np.hypot(*np.subtract(states["book"].position[:2], (0.76, -0.02))) < 0.01
+        assert np.hypot(*np.subtract(states["book"].position[:2], (0.72, -0.10))) < 0.01
         _arm_home(sim, "left")
 
 

@@ -4,8 +4,8 @@ Everything here works on point clouds (world frame, (N,3) or (N,4) XYZ[RGB]): th
 fresh camera frame cut around the requested pick position. Nothing reads the simulator's ground truth.
 
 Yaw convention: a grasp yaw is the world yaw of the closing direction (the line the fingers move along), in
-(-pi/2, pi/2]; the gripper grips across the object's narrow side, so the grasp yaw is the direction of the cluster's
-minor principal axis in the table (x-y) plane.
+(-pi/2, pi/2]; the gripper grips across the object's narrow side, so the grasp yaw is the direction in the table
+(x-y) plane across which the cluster's footprint is narrowest.
 
 Gripper geometry (must match data/make_pr2_standin.py; test_manipulation checks it against the loaded URDF):
 finger x runs along the approach axis from the finger joint (0.14 ahead of the palm; the tool frame is at finger
@@ -80,27 +80,35 @@ def _top_layer(xyz, depth_m=0.02, min_fraction=0.25):
     return layer if len(layer) >= min_fraction * len(xyz) else xyz
 
 
-def principal_yaw(xy):
-    """Yaw of the major principal axis of 2-D points (in (-pi/2, pi/2]) and the two eigenvalues (major, minor)."""
+def narrowest_yaw(xy, step_rad=0.05, max_points=2000):
+    """Yaw (in (-pi/2, pi/2]) along which 2-D points are narrowest, by their robust (1-99 %) extent: across a box
+    face's narrow side whatever its aspect. Principal axes are arbitrary for a near-square face: a sticky-notes pad
+    0.058 x 0.061 turned 45 degrees came out 0.074 x 0.080 along them, too wide one way for the narrow pads and too
+    narrow the other for the wide jaws, and the one grasp left came down on a neighbour (layouts_bench layout 45)."""
     xy = np.asarray(xy, dtype=np.float64)
     if len(xy) < 3:
-        return 0.0, 0.0, 0.0
-    cov = np.cov((xy - xy.mean(axis=0)).T)
-    vals, vecs = np.linalg.eigh(cov)                       # ascending
-    major = vecs[:, 1]
-    return wrap_half_turn(math.atan2(major[1], major[0])), float(vals[1]), float(vals[0])
+        return 0.0
+    xy = xy[::max(1, len(xy) // max_points)] - xy.mean(axis=0)
+
+    def widths(yaws):
+        lo, hi = np.percentile(xy @ np.stack([np.cos(yaws), np.sin(yaws)]), [1.0, 99.0], axis=0)
+        return hi - lo
+
+    coarse = np.arange(0.0, math.pi, step_rad)
+    best = coarse[int(np.argmin(widths(coarse)))]
+    fine = best + np.linspace(-step_rad, step_rad, 13)
+    return wrap_half_turn(float(fine[int(np.argmin(widths(fine)))]))
 
 
 def grasp_yaw_from_cluster(points) -> float:
-    """Grasp yaw (closing direction) for an object's cluster: its minor principal axis in the x-y plane, so the
-    fingers grip across the narrow side. The principal axes come from the cluster's top layer (a box's top face
-    covers its footprint evenly; the side faces the camera also sees would weight one edge), or from every point
-    when there is no clear top face."""
+    """Grasp yaw (closing direction) for an object's cluster: the direction its footprint is narrowest, so the
+    fingers grip across the narrow side. The footprint is the cluster's top layer (a box's top face covers its
+    footprint evenly; the side faces the camera also sees would widen one edge), or every point when there is no
+    clear top face."""
     xyz = _xyz(points)
     if len(xyz) < 3:
         raise ValueError("grasp_yaw_from_cluster needs at least 3 points")
-    major, _, _ = principal_yaw(_top_layer(xyz)[:, :2])
-    return wrap_half_turn(major + math.pi / 2)
+    return narrowest_yaw(_top_layer(xyz)[:, :2])
 
 
 def extents_along(xy, yaw, lo_pct=1.0, hi_pct=99.0):
@@ -122,7 +130,7 @@ class ObjectEstimate:
     centre: np.ndarray                     # (2,) footprint centre
     top_z: float
     table_z: float
-    yaw: float                             # grasp yaw (minor axis)
+    yaw: float                             # grasp yaw (across the narrowest extent)
     width: float                           # extent along yaw (across the fingers)
     length: float                          # extent across yaw
     points: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 3)))
