@@ -3,7 +3,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from pr2_perception.sim.motion import ArmPlanner
+from pr2_perception.sim.motion import ARM_CAPSULES, ArmPlanner
 from pr2_perception.sim.planning_world import PlanningWorld
 from pr2_perception.sim.robot import REST
 
@@ -99,3 +99,15 @@ def test_open_fingers_meet_what_closed_ones_clear(world):
         assert world.robot_hits() is not None
     assert world.robot.gripper_opening("left") == pytest.approx(0.0, abs=1e-6)
     assert world.robot_hits() is None
+
+
+def test_a_path_of_one_configuration_is_that_configuration(world):
+    """ArmPlanner.path_clear on [q] tests q, against the voxels and against a cloud (capsules by choice): one
+    configuration had always come out clear."""
+    planner = ArmPlanner(world.robot, world.client)
+    rest = list(REST["left"])
+    elbow = np.asarray(world.robot.link_pose("left_elbow_flex_link").position)
+    assert planner.path_clear("left", [rest], cloud=np.tile(elbow, (3, 1)))[0] is False
+    assert planner.path_clear("left", [rest], cloud=np.tile(elbow + (0.0, 0.0, 1.0), (3, 1)))[0] is True
+    # the elbow lies on the upper arm's and the forearm's capsules, not on the palm's
+    assert planner.path_clear("left", [rest], cloud=np.tile(elbow, (3, 1)), capsules=ARM_CAPSULES[2:])[0] is True

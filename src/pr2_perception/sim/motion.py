@@ -278,10 +278,10 @@ class ArmPlanner:
             self._restore(side, saved)
         return out
 
-    def arm_segments(self, side):
-        """The arm's capsules (a, b, radius) at its current joint state."""
+    def arm_segments(self, side, capsules=ARM_CAPSULES):
+        """The arm's capsules (a, b, radius) at its current joint state (of `capsules`, default all)."""
         out = []
-        for a, b, r in ARM_CAPSULES:
+        for a, b, r in capsules:
             sa = p.getLinkState(self.robot.body, self.robot.links[f"{side}_{a}"], computeForwardKinematics=True,
                                 physicsClientId=self.client)
             pa = np.asarray(sa[4])
@@ -295,12 +295,13 @@ class ArmPlanner:
         return out
 
     def collision_checker(self, side, fixtures=(), cloud=None, margin_m=0.015, cloud_margin_m=0.01,
-                          ignore_cloud_within=None, min_points=3, links=None):
+                          ignore_cloud_within=None, min_points=3, links=None, capsules=ARM_CAPSULES):
         """A function q -> None (free) or a description of what the arm at q hits: an arm link (or one of `links`)
         within margin_m of an obstacle body (the planning world's voxels), or cloud points ((N,3), objects seen
         on the table) within cloud_margin_m of the arm's capsules (ARM_CAPSULES; min_points of them: a stray
         speck is not an object). ignore_cloud_within: (centre_xy, radius) of cloud points not to test (the object
-        being approached). The caller restores the arm (see path_clear)."""
+        being approached); capsules: which of ARM_CAPSULES are tested against the cloud. The caller restores the
+        arm (see path_clear)."""
         arm_links = self.arm_links(side) if links is None else set(links)
         pts = None
         if cloud is not None and len(cloud):
@@ -317,7 +318,7 @@ class ArmPlanner:
             if self._robot_hits(fixtures, arm_links, margin_m) is not None:
                 return "an obstacle of the collision map"
             if pts is not None:
-                for a, b, r in self.arm_segments(side):
+                for a, b, r in self.arm_segments(side, capsules):
                     if min(a[2], b[2]) - r - cloud_margin_m > top:
                         continue                              # above everything seen
                     if np.count_nonzero(points_near_segment(pts, a, b, r + cloud_margin_m)) >= min_points:
@@ -350,12 +351,12 @@ class ArmPlanner:
         hits = self.collision_checker(side, fixtures, cloud, **kwargs)
         saved = self._save(side)
         try:
-            why = hits(qs[0])
+            why = hits(qs[0])                # on its own too: a path of one configuration is that configuration
             for a, b in zip(qs[:-1], qs[1:]):
-                why = why or self._edge_hits(hits, a, b, max_step_rad)
                 if why:
-                    return False, why
-            return True, ""
+                    break
+                why = self._edge_hits(hits, a, b, max_step_rad)
+            return (False, why) if why else (True, "")
         finally:
             self._restore(side, saved)
 
