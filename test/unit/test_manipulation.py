@@ -8,6 +8,7 @@ map is what the pipeline makes of camera frames (the table, the clusters but the
 turned). The executor itself only sees the request, that map and its own camera frame."""
 import contextlib
 import dataclasses
+import functools
 import math
 from types import SimpleNamespace
 
@@ -20,7 +21,7 @@ from pr2_perception.evaluation.outcomes import in_dropbox, knocked_objects  # no
 from pr2_perception.evaluation.scenes import true_surface_centroids  # noqa: E402
 from pr2_perception.manipulation import grasp as G  # noqa: E402
 from pr2_perception.manipulation.collision_map import LOOK_AROUND_YAWS, CollisionMap  # noqa: E402
-from pr2_perception.manipulation.placement import SLOT_RANGE, drop_slots  # noqa: E402
+from pr2_perception.manipulation.placement import SLOT_RANGE, drop_slots, placed_tops  # noqa: E402
 from pr2_perception.perception.pipeline import PerceptionPipeline  # noqa: E402
 from pr2_perception.sim.models import reset_model_pose  # noqa: E402
 from pr2_perception.sim.motion import ArmMover, run_steps  # noqa: E402
@@ -555,6 +556,28 @@ def _first_plan(executor, sim, cmap, target, arm, place):
     return executor._plan_pick(arm, executor._homed(target), executor._homed(place),
                                (executor._homed(sim.capture().points[:, :3]), None), executor._planning_state(),
                                executor._homed(cmap), None, 0, None, None)[1]
+
+
+def test_a_slot_is_refused_where_the_arm_going_back_to_rest_would_meet_the_item_let_go():
+    """After a release the arm goes home, the torso down, the base turns and the arm folds: a snack box stacked high
+    in the box had stood where the elbow passes (layouts_bench --course-fixtures layouts 0, 8 and 25). The planned
+    slot's own item clears that way; something standing where the ready pose's elbow is does not."""
+    with _alone("soap2", seed=1) as (sim, target, cmap):
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        try:
+            plan = _first_plan(executor, sim, cmap, target, "left", LEFT_BOX)
+            meets = functools.partial(executor._way_to_rest_meets, "left", plan.home, plan.torso, plan.carry_yaw,
+                                      plan.unfold)
+            assert not meets(placed_tops(plan.box, [plan.slot]))
+            assert not meets(np.zeros((0, 3)))
+            saved = executor.planner._save("left")
+            executor.planner._set("left", list(plan.unfold.ready))
+            with executor.planner.at_yaw(plan.carry_yaw), executor.planner.at_torso(plan.torso):
+                elbow = np.asarray(executor.planner.robot.link_pose("left_elbow_flex_link").position)
+            executor.planner._restore("left", saved)
+            assert meets(elbow + np.array([[0.0, 0.0, dz] for dz in (-0.02, 0.0, 0.02)]))
+        finally:
+            executor.close()
 
 
 def test_an_arm_held_up_by_something_the_map_does_not_show_fails_and_goes_home():

@@ -54,7 +54,7 @@ from ..manipulation import grasp as G
 from ..manipulation.collision_map import thin
 from ..manipulation.placement import SLOT_RANGE, drop_slots, estimate_dropbox, placed_tops
 from ..perception.views import to_heading_frame
-from .motion import ArmMover, ArmPlanner, PlanningTimeout, densify, interpolate_poses, polar_route
+from .motion import ARM_CAPSULES, ArmMover, ArmPlanner, PlanningTimeout, densify, interpolate_poses, polar_route
 from .planning_world import PlanningWorld
 from .robot import REST, SIDES
 
@@ -100,6 +100,9 @@ REPLAN_BUDGET_S = 2.0            # planning wall time another slot may take, wha
 TOUCH_SLACK_M = 0.02             # touching down this much higher than planned (over the release gap) is unexpected
 BLOCKED_RAD = 0.15               # an arm this far from where a motion should have brought it was held up
 DEFAULT_PLANNING_BUDGET_S = 6.0
+# The arm behind the wrist stays this far from the top of an item it has let go, on the way back to rest, as from
+# the objects on the table (motion.collision_checker); its capsules are 0.5 cm wider than its links
+REST_WAY_CLEARANCE_M = 0.01
 
 
 @dataclass
@@ -811,8 +814,12 @@ class PickPlaceExecutor:
                     # what it leaves in the box: its footprint there (either way round when let go at the
                     # gripper's own yaw) and the top of it (on whatever was under it)
                     sides = footprint[::-1] if turned else footprint if drop_yaw != grip_yaw else (max(footprint),) * 2
-                    plan = (chain, lowered, (offset, side, *sides, under_top + height), torso, home, carry_yaw,
-                            drop_yaw, box.inner_floor_z + under_top, bool(turn_lift))
+                    slot = (offset, side, *sides, under_top + height)
+                    if self._way_to_rest_meets(arm, home, torso, carry_yaw, unfold, placed_tops(box, [slot])):
+                        self._why["the way back to rest meets it"] += 1
+                        continue
+                    plan = (chain, lowered, slot, torso, home, carry_yaw, drop_yaw, box.inner_floor_z + under_top,
+                            bool(turn_lift))
                     self.log.debug("carry plan: slot (%.2f, %.2f)%s, base at %.2f rad, let go %.2f m above what is "
                                    "under it", offset, side, " turned" if turned else "", carry_yaw, fall)
                     if fall <= MAX_FALL_M:
@@ -830,6 +837,26 @@ class PickPlaceExecutor:
                         return best_high[2]      # planning time: each costs a carry, a lowering and a way home
                     break
         return None if best_high is None else best_high[2]
+
+    def _way_to_rest_meets(self, arm, home, torso, carry_yaw, unfold, points):
+        """Whether the arm behind the wrist, on its way back to rest after a release (along `home` to the ready
+        pose at the torso lift and base yaw of the carry, the torso coming down, the base turning to the unfold's
+        yaw, the unfold in reverse), comes within REST_WAY_CLEARANCE_M of `points`: the top of the item it has let
+        go, which the map does not show. A snack box let go on two earlier items stood 0.23 m out of the box, where
+        the elbow, turning the base for the fold, swept it out (layouts_bench --course-fixtures layouts 0, 8 and
+        25). The gripper itself starts right over the item by design, so its capsule is left out."""
+        ready = list(unfold.ready)
+
+        def clear(qs, yaw, torso_m):
+            with self.planner.at_yaw(yaw), self.planner.at_torso(torso_m):
+                return self.planner.path_clear(arm, qs, cloud=points, capsules=ARM_CAPSULES[:2],
+                                               cloud_margin_m=REST_WAY_CLEARANCE_M)[0]
+
+        downs = np.linspace(torso, 0.0, max(2, int(math.ceil(torso / 0.02)) + 1))
+        turns = np.linspace(carry_yaw, unfold.turn, max(2, int(math.ceil(abs(unfold.turn - carry_yaw) / 0.1)) + 1))
+        return not (clear(home, carry_yaw, torso) and all(clear([ready], carry_yaw, h) for h in downs)
+                    and all(clear([ready], y, 0.0) for y in turns)
+                    and clear([list(REST[arm]), list(unfold.exit)] + [list(q) for q in unfold.path], unfold.turn, 0.0))
 
     @staticmethod
     def _release_blocked(points, drop_xy, drop_yaw, footprint, opening, release_z, hang, carry_z):
