@@ -349,6 +349,23 @@ def test_a_dropbox_out_of_reach_fails_before_moving(scene1, scene1_map):
         _arm_home(sim, "left")
 
 
+def test_a_box_full_to_its_rim_fails_before_moving(scene1, scene1_map):
+    """The executor remembers a standing snack box's top (0.23 m) over the whole left box: no slot is offered, the
+    pick fails as "box full" before anything moves, and the memory is left as it was."""
+    sim, truth, executor = scene1
+    key = (round(LEFT_BOX[0], 2), round(LEFT_BOX[1], 2))
+    executor._placed[key] = [(0.0, 0.0, 0.3, 0.15, 0.233)]
+    try:
+        before = sim.sim_time_s
+        out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX, scene1_map)
+        assert not out.success and out.failure == "box full" and "no room left" in out.message, out.message
+        assert not out.grasped and out.knocked == [] and sim.sim_time_s - before < 2.5   # the final settle only
+        assert executor._placed[key] == [(0.0, 0.0, 0.3, 0.15, 0.233)]
+    finally:
+        executor._placed.pop(key, None)
+    _arm_home(sim, "left")
+
+
 def test_nothing_at_the_pick_position_fails_before_moving(scene1, scene1_map):
     """A request for an object that is not there (an empty spot on the table): the camera shows nothing there."""
     sim, _, executor = scene1

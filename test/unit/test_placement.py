@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from pr2_perception.manipulation.placement import (SLENDER_RATIO, SLOT_RANGE, TIP_ROOM_FRACTION, DropboxEstimate,
-                                                   drop_slots, estimate_dropbox, placed_tops)
+from pr2_perception.manipulation.placement import (RIM_MARGIN_M, SLENDER_RATIO, SLOT_RANGE, TIP_ROOM_FRACTION,
+                                                   DropboxEstimate, drop_slots, estimate_dropbox, placed_tops)
 
 PLACE = (0.0, 0.71, 0.605)
 
@@ -159,3 +159,15 @@ def test_drop_slots_in_box_only_leave_out_every_slot_standing_out_of_the_box():
     placed = [(0.05, 0.0, 0.15, 0.1, 0.15)]
     free = drop_slots(placed, 0.05, 0.05, (-0.2, 0.2), 0.2, 0.06, height_m=0.1, in_box_only=True)
     assert free and all(under == 0.0 and along <= -0.15 + 1e-9 for along, _, under, _ in free)
+
+
+def test_drop_slots_never_offer_a_slot_on_what_reaches_the_rim():
+    # a standing snack box (0.233 m) at one end, a low biscuit box (0.06 m) at the other, the box 0.19 m deep: no
+    # slot is on the snack box, whatever the item, with in_box_only or without
+    placed = [(-0.1, 0.0, 0.1, 0.06, 0.233), (0.1, 0.0, 0.1, 0.06, 0.06)]
+    slots = drop_slots(placed, 0.09, 0.05, (-0.2, 0.2), 0.2, 0.06, height_m=0.03)
+    assert slots and all(under < 0.19 - RIM_MARGIN_M for _, _, under, _ in slots)
+    assert all(along > 0.0 for along, _, under, _ in slots if under > 0)        # on the biscuit box, not the snacks
+    # both ends full to the rim: no room at all
+    assert drop_slots([(-0.1, 0.0, 0.1, 0.06, 0.233), (0.1, 0.0, 0.1, 0.06, 0.2)], 0.09, 0.05, (-0.2, 0.2), 0.2,
+                      0.06) == []

@@ -21,6 +21,10 @@ TIP_ROOM_FRACTION = 0.5
 # more than any overlap costs, so every slot where it ends lower comes first (a standing book let go on a biscuit
 # box fell out over the far wall: layouts_bench --course-fixtures layout 6)
 OUT_OF_BOX_COST = 100.0
+# drop_slots never offers a slot on what reaches this close to the rim (depth_m): the item would rest with its
+# bottom at the rim or above it, out of the box however it lands (a soap let go on a standing snack box, 0.23 m over
+# the floor, stayed on it: layouts_bench layout 19)
+RIM_MARGIN_M = 0.01
 
 
 def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m=0.19,
@@ -41,7 +45,8 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
     book had tipped onto it and come to rest across the rim: pick_place_bench scene 2, seed 1); a slot where it
     would rest with its middle above the rim (depth_m over the floor), on what is there, costs OUT_OF_BOX_COST more,
     or is left out with in_box_only (a new slot after the item touched down standing out of the box: one standing
-    out again had been let go on what it touched, above the rim).
+    out again had been let go on what it touched, above the rim); one on what reaches the rim (RIM_MARGIN_M) is
+    always left out: a box with none other is full for the item (returns []).
     Across, a footprint keeps wall_margin_m more from the walls than half_interior_across
     says (a box estimated from its points comes out ~2 cm wider than it is). turnable: the item may also go in a
     quarter turn round (its footprint half_across x half_along). min_apart_m > 0 keeps only offsets that far from
@@ -57,9 +62,10 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
                                 depth_m, step_m, clearance_m, wall_margin_m, height_m))
     x, y, cost, under = (np.concatenate([g[k] for g in grids]) for k in range(4))
     turned = np.concatenate([np.full(len(g[0]), k == 1) for k, g in enumerate(grids)])
+    keep = under < depth_m - RIM_MARGIN_M
     if in_box_only:
-        keep = ~_stands_out(under, height_m, depth_m)
-        x, y, cost, under, turned = x[keep], y[keep], cost[keep], under[keep], turned[keep]
+        keep &= ~_stands_out(under, height_m, depth_m)
+    x, y, cost, under, turned = x[keep], y[keep], cost[keep], under[keep], turned[keep]
     far = np.zeros(len(x)) if reach_first is None else ((x < reach_first[0] - 1e-9) | (x > reach_first[1] + 1e-9))
     order = np.lexsort((np.round(np.abs(y), 8), -np.round(np.abs(x), 8), far, np.round(cost, 8)))
     slots = []

@@ -103,6 +103,7 @@ DEFAULT_PLANNING_BUDGET_S = 6.0
 # The arm behind the wrist stays this far from the top of an item it has let go, on the way back to rest, as from
 # the objects on the table (motion.collision_checker); its capsules are 0.5 cm wider than its links
 REST_WAY_CLEARANCE_M = 0.01
+NO_ROOM = "no room in the box"   # a planning rejection: placement.drop_slots offered no slot at all
 
 
 @dataclass
@@ -434,6 +435,9 @@ class PickPlaceExecutor:
             raise _Abort(f"pick position ({gx:.3f}, {gy:.3f}, {gz:.3f}) is out of reach of the {arm} arm, even with "
                          f"the base turned by up to {max(BASE_YAWS):.1f} rad (no inverse-kinematics solution with "
                          "the gripper down)", "unreachable")
+        if self._why[NO_ROOM]:            # drop_slots gives every grasp's footprint both ways round: none fits
+            raise _Abort(f"the dropbox has no room left for the object at ({gx:.3f}, {gy:.3f}): every slot is on "
+                         "what reaches the rim", "box full")
         raise _Abort(f"no collision-free motion for the {arm} arm to ({gx:.3f}, {gy:.3f}) and on to the dropbox",
                      "no path")
 
@@ -689,6 +693,9 @@ class PickPlaceExecutor:
         ranked = drop_slots(self._placed[key], half_along, half_across, (-1.0, 1.0), box.inner_half_long(),
                             box.inner_half_short(), min_apart_m=0.03, turnable=True, reach_first=SLOT_RANGE,
                             height_m=height, in_box_only=in_box_only)
+        if not ranked:
+            self._why[NO_ROOM] += 1
+            return None
         # the best six, then the best on the centre line (the easiest reach: in the challenge world's boxes the
         # best six were all out of reach), then the best within SLOT_RANGE (no turn)
         near = [s for s in ranked if SLOT_RANGE[0] - 1e-9 <= s[0] <= SLOT_RANGE[1] + 1e-9]
