@@ -838,3 +838,38 @@ def test_an_object_the_box_has_no_room_for_is_put_back():
         assert np.hypot(*np.subtract(end.position[:2], start[:2])) < 0.03 and end.aabb_min[2] < 0.63
         assert out.knocked == []
         _arm_home(sim, "right")
+
+
+@pytest.mark.parametrize("hangs", [True, False])
+def test_rising_after_a_release_with_the_object_still_on_a_finger_goes_back_down_to_free_it(hangs):
+    """The fingers pulled down by the object's weight as the arm rises from a release (the wrist's force sensor; here
+    read as the object would load it until the wrist has been rolled): the arm goes back down to where it let go,
+    the wrist rolls both ways with the fingers opening, and it rises again. Nothing on the fingers: one rise, no
+    roll."""
+    with _alone("soap2", seed=2) as (sim, _, _):
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        try:
+            q = list(REST["left"])
+            flex = executor.robot.arm_joint_names("left").index("left_wrist_flex_joint")
+            up = [list(q)] + [q[:flex] + [q[flex] + d] + q[flex + 1:] for d in (0.1, 0.2, 0.3)]
+            rolled, targets = [], []
+            executor._finger_load = lambda arm: -2.0 if hangs and not rolled else 0.0
+            opener, follow = executor.mover.open_gripper, executor._follow
+
+            def open_gripper(side, opening, **kwargs):
+                rolled.append(kwargs.get("always_roll", False))
+                return (yield from opener(side, opening, **kwargs))
+
+            def recording_follow(arm, qs, speed, monitor=None, free=False):
+                targets.append(qs[-1])
+                return (yield from follow(arm, qs, speed, monitor=monitor, free=free))
+            executor.mover.open_gripper, executor._follow = open_gripper, recording_follow
+            run_steps(executor._rise_letting_go("left", up, 0, 0.06))
+        finally:
+            executor.close()
+        end = executor.robot.arm_joint_values("left")
+        assert np.max(np.abs(np.subtract(end, up[-1]))) < 0.02
+        if hangs:
+            assert rolled == [True] and targets == [up[-1], up[0], up[-1]]
+        else:
+            assert rolled == [] and targets == [up[-1]]

@@ -519,20 +519,20 @@ class ArmMover:
             last = now
         return self.robot.gripper_opening(side)
 
-    def open_gripper(self, side, opening, max_s=1.0, roll_rad=WRIST_UNJAM_ROLL_RAD):
+    def open_gripper(self, side, opening, max_s=1.0, roll_rad=WRIST_UNJAM_ROLL_RAD, always_roll=False):
         """gripper(), for letting go of a held object: fingers that have not moved at all are jammed, and are freed
         by rolling the wrist roll_rad one way, then the other, as they keep opening. A mesh object's edge wedged on
         the pads' edges presses them with 20-45 N across their travel, whose friction outdoes the 40 N finger
         motors: closing again and opening higher up had not freed them (layouts_bench layout 18's glue,
         --course-fixtures layout 3's soap2, both carried out of the box still held); rolling moves the contact,
-        and the first roll freed both. The wrist stays rolled (the next motion brings it back). Returns the
-        opening."""
+        and the first roll freed both. always_roll: roll both ways whatever the fingers do (an object left stuck to one
+        finger). The wrist stays rolled (the next motion brings it back). Returns the opening."""
         start = self.robot.gripper_opening(side)
         opened = yield from self.gripper(side, opening, max_s=max_s)
         q = list(self.robot.arm_joint_values(side))
         roll = self.robot.arm_joint_names(side).index(f"{side}_wrist_roll_joint")
         for turn in (roll_rad, -roll_rad):
-            if opened >= start + JAMMED_FINGERS_M or opened >= opening - JAMMED_FINGERS_M:
+            if not always_roll and (opened >= start + JAMMED_FINGERS_M or opened >= opening - JAMMED_FINGERS_M):
                 break
             rolled = list(q)
             rolled[roll] += turn

@@ -95,6 +95,7 @@ RELEASE_TORSO_EXTRA_M = 0.05
 HOLD_MIN_OPENING_M = 0.003       # fingers closed further than this hold nothing
 RELEASED_GAP_M = 0.008           # fingers opened this much wider than they held the object have let it go
 TOUCH_LOAD_N = 1.0               # the fingers pushed up this hard: the held object rests on something
+STUCK_LOAD_N = 0.5               # ... pulled down this hard, rising after letting go: it still hangs on them
 MAX_RELEASE_SLOTS = 3            # slots tried in a box where the object touches down on the unexpected
 REPLAN_BUDGET_S = 2.0            # planning wall time another slot may take, whatever the pick has spent
 TOUCH_SLACK_M = 0.02             # touching down this much higher than planned (over the release gap) is unexpected
@@ -1026,7 +1027,7 @@ class PickPlaceExecutor:
             yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + up[k + 1:nxt + 1], self.release_speed)
             k = nxt
         yield from self.mover.wait(0.2)
-        yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + up[k + 1:], self.release_speed, free=True)
+        yield from self._rise_letting_go(arm, up, k, release)
         out.phases["release"] = self.sim.sim_time_s - t
         self._placed[plan.box_key].append(plan.slot)
         out.message = "placed"
@@ -1037,6 +1038,20 @@ class PickPlaceExecutor:
             yield from self.mover.lift_torso(0.0)
         yield from self._fold(arm, plan.unfold)
         out.phases["home"] = self.sim.sim_time_s - t
+
+    def _rise_letting_go(self, arm, up, k, opening):
+        """Up from a release at up[k] to the end of `up`, feeling for the object still hanging on a finger
+        (_stuck_monitor): then back down, where what is under it takes its weight, the wrist rolled both ways with
+        the fingers opening, and up again (once). Let go with one finger still on it, a soap had risen with that
+        finger and been carried out of the box (layouts_bench layout 5)."""
+        for last in (False, True):
+            stuck = yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + up[k + 1:], self.release_speed,
+                                            monitor=None if last else self._stuck_monitor(arm), free=True)
+            if not stuck:
+                return
+            self.log.info("%s arm: %s after letting go; back down to free the fingers", arm, stuck)
+            yield from self._follow(arm, [self.robot.arm_joint_values(arm), up[k]], self.release_speed, free=True)
+            yield from self.mover.open_gripper(arm, opening, max_s=0.6, always_roll=True)
 
     def _lower_feeling(self, out, arm, plan, perceived):
         """Lower the held object into the box along plan.lower, feeling for it to touch down (_touch_monitor).
@@ -1304,6 +1319,11 @@ class PickPlaceExecutor:
         def touched():
             return "touched down" if self._finger_load(arm) > TOUCH_LOAD_N else None
         return touched
+
+    def _stuck_monitor(self, arm):
+        def stuck():
+            return "the object still hangs on the fingers" if self._finger_load(arm) < -STUCK_LOAD_N else None
+        return stuck
 
     def _grip_monitor(self, arm):
         def lost():
