@@ -593,6 +593,52 @@ def test_a_slot_is_refused_where_the_arm_going_back_to_rest_would_meet_the_item_
                 elbow = np.asarray(executor.planner.robot.link_pose("left_elbow_flex_link").position)
             executor.planner._restore("left", saved)
             assert meets(elbow + np.array([[0.0, 0.0, dz] for dz in (-0.02, 0.0, 0.02)]))
+            # where the tucked arm's elbow is as the robot starts turning to leave rest for the next pick
+            executor.planner._set("left", list(REST["left"]))
+            with executor.planner.at_yaw(0.0):
+                upper = np.asarray(executor.planner.robot.link_pose("left_elbow_flex_link").position)
+            executor.planner._restore("left", saved)
+            assert meets(upper + np.array([[0.0, 0.0, dz] for dz in (-0.02, 0.0, 0.02)]))
+        finally:
+            executor.close()
+
+
+def test_the_robot_turns_as_the_arm_leaves_rest_and_as_it_folds_where_that_is_clear():
+    """Leaving rest, the arm starts out to its exit before the turn away from the table is done, and the robot
+    turns back before the arm is at ready (Unfold.leave_at, turn_at); folding is the same in reverse. Both end
+    where the plain ones end, each at least 0.5 s sooner (a turn of ~0.95 rad at 1 rad/s overlapped twice). A block
+    where the elbow passes midway through the turn-and-leave makes that unfold unclear."""
+    with _alone("soap2", seed=1) as (sim, target, cmap):
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        try:
+            executor._load_world(executor._planning_state(), executor._homed(cmap))
+            unfold = executor._unfold_for("left")
+            assert unfold.leave_at < 1.0 and unfold.turn_index < len(unfold.path) - 1
+            times = []
+            for u in (unfold, dataclasses.replace(unfold, turn_at=-1, leave_at=1.0)):
+                t = sim.sim_time_s
+                run_steps(executor._leave_rest("left", u))
+                np.testing.assert_allclose(sim.robot.arm_joint_values("left"), u.ready, atol=0.03)
+                assert abs(sim.robot.world_yaw()) < 0.01
+                t1 = sim.sim_time_s
+                run_steps(executor._fold("left", u))
+                _arm_home(sim, "left")
+                times.append((t1 - t, sim.sim_time_s - t1))
+            assert times[0][0] < times[1][0] - 0.5 and times[0][1] < times[1][1] - 0.5, times
+            planner = executor.planner
+            states = planner.turning_configurations("left", [list(REST["left"]), list(unfold.exit)],
+                                                    unfold.leave_at * unfold.turn, unfold.turn)
+            q, yaw = states[len(states) // 2]
+            saved = planner._save("left")
+            planner._set("left", list(q))
+            with planner.at_yaw(yaw):
+                elbow = np.asarray(planner.robot.link_pose("left_elbow_flex_link").position)
+            planner._restore("left", saved)
+            block = elbow + np.stack(np.meshgrid(*[np.linspace(-0.03, 0.03, 4)] * 3), -1).reshape(-1, 3)
+            executor._load_world(executor._planning_state(), executor._homed(np.vstack([cmap[:, :3], block])))
+            assert not planner.turning_clear("left", [list(REST["left"]), list(unfold.exit)],
+                                             unfold.leave_at * unfold.turn, unfold.turn, executor.world.obstacles)
+            assert not planner.unfold_clear("left", unfold, list(REST["left"]), executor.world.obstacles)
         finally:
             executor.close()
 

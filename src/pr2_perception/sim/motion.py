@@ -42,7 +42,9 @@ def points_near_segment(points, a, b, radius):
 class Unfold:
     """How an arm leaves its rest pose: with the robot turned by `turn` (rad, relative), rest -> exit (a straight
     joint segment) -> ready along `path` (exit first, ready last), then the robot turns back with the arm at ready
-    (tool high over the robot's side). Folding back is the same in reverse.
+    (tool high over the robot's side). Folding back is the same in reverse. Where it is clear (ArmPlanner
+    .turning_clear), the turns overlap the arm's motion: the arm leaves rest once `leave_at` of the turn is done
+    (the rest of it made on the way to exit), and the robot turns back from path[turn_at] on.
 
     Why: tucked, the arm's elbow hangs below the table tops, and lifting it must sweep it through the gap between
     the main table's front corner and the side table, which is narrower than the elbow. Turned by ~0.95 rad towards
@@ -51,10 +53,17 @@ class Unfold:
     turn: float
     exit: tuple
     path: tuple
+    turn_at: int = -1        # the robot turns back as the arm goes on from path[turn_at] to ready (-1: at ready)
+    leave_at: float = 1.0    # the arm leaves rest for exit once this fraction of the turn is done, as it ends
 
     @property
     def ready(self):
         return self.path[-1]
+
+    @property
+    def turn_index(self):
+        """Where along `path` the turn back starts (the last index: once the arm is at ready)."""
+        return len(self.path) - 1 if self.turn_at < 0 else self.turn_at
 
 
 # (turn, pan, lift) candidates for the left arm (mirrored for the right); the other joints stay at rest. Measured
@@ -64,6 +73,13 @@ class Unfold:
 _UNFOLDS = ((0.95, 2.2, -0.3), (0.95, 2.28, -0.3), (1.0, 2.2, -0.3), (0.9, 2.28, -0.3), (0.95, 2.2, -0.45),
             (1.1, 2.2, -0.3))
 _READY_TOOL = ((0.25, 0.35, 0.95), (0.1, 0.4, 0.95), (0.2, 0.3, 1.0))
+# Where along the unfold's path (fractions of the arm's time on it) the robot may start turning back as the arm goes on
+# to ready, earliest first (Unfold.turn_at; checked like the rest): turning only once the arm was at ready had cost
+# each pick two turns of ~0.95 rad at 1 rad/s with the arm still (unfolding, and folding the same way in reverse).
+_TURN_BACK_FRACTIONS = (0.0, 0.25, 0.5, 0.75)
+# ... and how much of the turn away from the table is done before the arm leaves rest (the rest of it made as the arm
+# goes to exit: Unfold.leave_at), least first
+_LEAVE_FRACTIONS = (0.0, 0.25, 0.5, 0.75)
 # When none of those is clear (the challenge world: facing one wing of its table, the other is right behind the
 # robot, where the upper arm swings out), the same unfolds with the robot first turned a quarter or half round more,
 # so that what is behind it is open floor; it then turns back with the arm at ready, the sweep checked like the rest.
@@ -158,17 +174,7 @@ class ArmPlanner:
     def turn_clear(self, side, q, yaw_from, yaw_to, obstacles, margin_m=0.01, step_rad=0.1):
         """True when the whole robot, with `side`'s arm at q (the other as it is), can turn from yaw_from to yaw_to
         without coming within margin_m of an obstacle body."""
-        saved = self._save(side)
-        try:
-            self._set(side, q)
-            n = max(1, int(math.ceil(abs(yaw_to - yaw_from) / step_rad)))
-            for y in np.linspace(yaw_from, yaw_to, n + 1):
-                with self.at_yaw(y):
-                    if self._robot_hits(obstacles, None, margin_m) is not None:
-                        return False
-            return True
-        finally:
-            self._restore(side, saved)
+        return self.turning_clear(side, [q, q], yaw_from, yaw_to, obstacles, margin_m, step_rad)
 
     def unfold(self, side, rest, fixtures, margin_m=0.015) -> Optional[Unfold]:
         """A verified way out of `rest` (see Unfold) among the obstacle bodies `fixtures`, or None. The turns are
@@ -205,8 +211,56 @@ class ArmPlanner:
                         path = max(paths, key=lambda q: self.tool_positions(side, densify(q, 0.05))[:, 2].min()) \
                             if paths else None
                     if path is not None:
-                        return Unfold(turn, tuple(exit_q), tuple(tuple(q) for q in path))
+                        path, turn_at = self._turning_back(side, path, yaw0 + turn, yaw0, fixtures, margin_m)
+                        leave_at = next((f for f in _LEAVE_FRACTIONS if self.turning_clear(
+                            side, [rest, exit_q], yaw0 + f * turn, yaw0 + turn, fixtures, margin_m)), 1.0)
+                        return Unfold(turn, tuple(exit_q), tuple(tuple(q) for q in path), turn_at, leave_at)
             return None
+        finally:
+            self._restore(side, saved)
+
+    def _turning_back(self, side, path, yaw_from, yaw_to, fixtures, margin_m):
+        """(path, turn_at) for an Unfold: the path with a configuration added where the robot may start turning
+        back (the first of _TURN_BACK_FRACTIONS along it whose turning motion is clear, see turning_clear), or
+        the path as it is and -1."""
+        vmax = arm_velocity_limits(self.robot, side)
+        times = np.concatenate([[0.0], np.cumsum([np.max(np.abs(np.subtract(b, a)) / vmax)
+                                                  for a, b in zip(path[:-1], path[1:])])])
+        for fraction in _TURN_BACK_FRACTIONS:
+            t = fraction * times[-1]
+            k = min(int(np.searchsorted(times, t, side="right")) - 1, len(path) - 2)
+            span = times[k + 1] - times[k]
+            q = np.asarray(path[k]) + (np.asarray(path[k + 1]) - np.asarray(path[k])) * (
+                (t - times[k]) / span if span > 0 else 0.0)
+            split = [list(c) for c in path[:k + 1]] + ([] if t <= times[k] + 1e-9 else [q.tolist()])
+            turn_at = len(split) - 1
+            split += [list(c) for c in path[k + 1:]]
+            if self.turning_clear(side, split[turn_at:], yaw_from, yaw_to, fixtures, margin_m):
+                return split, turn_at
+        return path, -1
+
+    def turning_configurations(self, side, qs, yaw_from, yaw_to, step_rad=0.05):
+        """[(q, yaw)] every step_rad (of a joint or of the base) along the arm's motion through qs as the robot turns
+        from yaw_from to yaw_to at the same time, spread over it as ArmMover.follow_turning spreads it."""
+        yaws = turn_schedule(qs, arm_velocity_limits(self.robot, side), yaw_from, yaw_to)
+        out = [(np.asarray(qs[0], dtype=np.float64), yaws[0])]
+        for a, b, ya, yb in zip(qs[:-1], qs[1:], yaws[:-1], yaws[1:]):
+            a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+            n = max(1, int(math.ceil(max(float(np.max(np.abs(b - a))), abs(yb - ya)) / step_rad)))
+            out.extend((a + (b - a) * (i / n), ya + (yb - ya) * (i / n)) for i in range(1, n + 1))
+        return out
+
+    def turning_clear(self, side, qs, yaw_from, yaw_to, fixtures, margin_m=0.015, step_rad=0.05):
+        """True when the whole robot stays margin_m clear of the obstacle bodies as the arm follows qs while it
+        turns from yaw_from to yaw_to (turning_configurations)."""
+        saved = self._save(side)
+        try:
+            for q, yaw in self.turning_configurations(side, qs, yaw_from, yaw_to, step_rad):
+                self._set(side, q)
+                with self.at_yaw(yaw):
+                    if self._robot_hits(fixtures, None, margin_m) is not None:
+                        return False
+            return True
         finally:
             self._restore(side, saved)
 
@@ -214,7 +268,11 @@ class ArmPlanner:
         """True when a known unfold is still collision-free among `fixtures` (a new map)."""
         yaw0 = self.robot.world_yaw()
         if not (self.turn_clear(side, rest, yaw0, yaw0 + unfold.turn, fixtures, margin_m)
-                and self.turn_clear(side, unfold.ready, yaw0 + unfold.turn, yaw0, fixtures, margin_m)):
+                and self.turn_clear(side, unfold.ready, yaw0 + unfold.turn, yaw0, fixtures, margin_m)
+                and self.turning_clear(side, unfold.path[unfold.turn_index:], yaw0 + unfold.turn, yaw0, fixtures,
+                                       margin_m)
+                and self.turning_clear(side, [rest, unfold.exit], yaw0 + unfold.leave_at * unfold.turn,
+                                       yaw0 + unfold.turn, fixtures, margin_m)):
             return False
         with self.at_yaw(yaw0 + unfold.turn):
             return self.path_clear(side, [list(rest), list(unfold.exit)] + [list(q) for q in unfold.path], fixtures,
@@ -447,7 +505,7 @@ class ArmMover:
         self.speed_fraction = speed_fraction
 
     def _vmax(self, side):
-        return np.array([self.robot._max_velocity[n] for n in self.robot.arm_joint_names(side)])
+        return arm_velocity_limits(self.robot, side)
 
     def _step(self, seconds):
         self.sim.step(seconds)
@@ -478,6 +536,25 @@ class ArmMover:
             current = target
         yield from self.settle(side, current, settle_tol, settle_max_s)
         return None
+
+    def follow_turning(self, side, qs, yaw_from, yaw_to, speed_fraction=None, max_turn_rad_s=1.0):
+        """follow() through qs (the first is where the arm is now) while the robot turns from yaw_from to yaw_to,
+        the turn spread over the motion as turn_schedule spreads it (what ArmPlanner.turning_clear checks), no
+        faster than max_turn_rad_s (each segment slowed for it when the turn is the longer); then settles both."""
+        vmax = self._vmax(side) * (speed_fraction or self.speed_fraction)
+        yaws = turn_schedule(qs, vmax, yaw_from, yaw_to)
+        current, yaw = np.asarray(qs[0], dtype=np.float64), yaws[0]
+        for target, yaw_target in zip(qs[1:], yaws[1:]):
+            target = np.asarray(target, dtype=np.float64)
+            t = max(float(np.max(np.abs(target - current) / vmax)), abs(yaw_target - yaw) / max_turn_rad_s)
+            n = max(1, int(math.ceil(t / self.CONTROL_DT)))
+            for i in range(1, n + 1):
+                self.robot.command_arm_joints(side, (current + (target - current) * (i / n)).tolist())
+                self.robot.command_world_yaw(yaw + (yaw_target - yaw) * (i / n), max_velocity=2 * max_turn_rad_s)
+                yield self._step(self.CONTROL_DT)
+            current, yaw = target, yaw_target
+        yield from self.settle(side, current)
+        return (yield from self.turn(yaw_to))
 
     def settle(self, side, q, tol=0.01, max_s=1.0, stalled_rad_s=0.01, stalled_s=0.1):
         """Step until the arm is within tol of q, max_s has passed, or it has stopped short: every joint slower
@@ -555,6 +632,21 @@ class ArmMover:
         while waited < seconds - 1e-9:
             yield self._step(min(self.CONTROL_DT, seconds - waited))
             waited += self.CONTROL_DT
+
+
+def arm_velocity_limits(robot, side):
+    """The arm's joint velocity limits (rad/s), in arm_joint_names order."""
+    return np.array([robot._max_velocity[n] for n in robot.arm_joint_names(side)])
+
+
+def turn_schedule(qs, vmax, yaw_from, yaw_to):
+    """The base yaw at each of the joint configurations qs when the robot turns from yaw_from to yaw_to while the arm
+    follows them: spread in proportion to each segment's time at the joint limits vmax (so the turn and the arm
+    start and end together, at one rate throughout)."""
+    times = np.concatenate([[0.0], np.cumsum([np.max(np.abs(np.subtract(b, a)) / vmax)
+                                              for a, b in zip(qs[:-1], qs[1:])])])
+    fractions = times / times[-1] if times[-1] > 0 else np.linspace(0.0, 1.0, len(qs))
+    return [float(yaw_from + (yaw_to - yaw_from) * f) for f in fractions]
 
 
 def run_steps(steps):

@@ -849,10 +849,12 @@ class PickPlaceExecutor:
     def _way_to_rest_meets(self, arm, home, torso, carry_yaw, unfold, points):
         """Whether the arm behind the wrist, on its way back to rest after a release (along `home` to the ready
         pose at the torso lift and base yaw of the carry, the torso coming down, the base turning to the unfold's
-        yaw, the unfold in reverse), comes within REST_WAY_CLEARANCE_M of `points`: the top of the item it has let
-        go, which the map does not show. A snack box let go on two earlier items stood 0.23 m out of the box, where
-        the elbow, turning the base for the fold, swept it out (layouts_bench --course-fixtures layouts 0, 8 and
-        25). The gripper itself starts right over the item by design, so its capsule is left out."""
+        yaw, the unfold in reverse, with the turns where the fold makes them: _fold), or leaving rest for the next
+        pick (the tucked arm turning with the base: it had swept a snack box standing on an eraser out of the box,
+        layouts_bench --course-fixtures layout 25), comes within REST_WAY_CLEARANCE_M of `points`: the top of the
+        item it has let go, which the map does not show. A snack box let go on two earlier items stood 0.23 m out
+        of the box, where the elbow, turning the base for the fold, swept it out (layouts_bench --course-fixtures
+        layouts 0, 8 and 25). The gripper itself starts right over the item by design, so its capsule is left out."""
         ready = list(unfold.ready)
 
         def clear(qs, yaw, torso_m):
@@ -861,10 +863,23 @@ class PickPlaceExecutor:
                                                cloud_margin_m=REST_WAY_CLEARANCE_M)[0]
 
         downs = np.linspace(torso, 0.0, max(2, int(math.ceil(torso / 0.02)) + 1))
+        if not (clear(home, carry_yaw, torso) and all(clear([ready], carry_yaw, h) for h in downs)):
+            return True
+        # from the home yaw the fold turns as the arm goes back along the unfold (and every later unfold turns
+        # back that way); from a turned carry, with the arm at ready, and along all of the path
+        k = unfold.turn_index
+        turning = (self.planner.turning_configurations(arm, unfold.path[k:], unfold.turn, 0.0)
+                   + self.planner.turning_configurations(arm, [list(REST[arm]), list(unfold.exit)],
+                                                         unfold.leave_at * unfold.turn, unfold.turn)
+                   + [(list(REST[arm]), yaw) for yaw in np.linspace(0.0, unfold.leave_at * unfold.turn, 10)])
+        if not (clear([list(q) for q in unfold.path[:k + 1]], unfold.turn, 0.0)
+                and all(clear([list(q)], yaw, 0.0) for q, yaw in turning)):
+            return True
+        if not carry_yaw and k < len(unfold.path) - 1:
+            return False
         turns = np.linspace(carry_yaw, unfold.turn, max(2, int(math.ceil(abs(unfold.turn - carry_yaw) / 0.1)) + 1))
-        return not (clear(home, carry_yaw, torso) and all(clear([ready], carry_yaw, h) for h in downs)
-                    and all(clear([ready], y, 0.0) for y in turns)
-                    and clear([list(REST[arm]), list(unfold.exit)] + [list(q) for q in unfold.path], unfold.turn, 0.0))
+        return not (all(clear([ready], y, 0.0) for y in turns)
+                    and clear([list(q) for q in unfold.path], unfold.turn, 0.0))
 
     @staticmethod
     def _release_blocked(points, drop_xy, drop_yaw, footprint, opening, release_z, hang, carry_z):
@@ -917,10 +932,20 @@ class PickPlaceExecutor:
                                              speed_fraction=self.free_speed_fraction if free else None))
 
     def _leave_rest(self, arm, unfold):
+        """Turn, out of rest to the unfold's exit and along its path to ready, the robot turning back from where
+        the unfold says (Unfold.turn_at) as the arm goes on."""
         yaw0 = self.robot.world_yaw()
-        yield from self.mover.turn(yaw0 + unfold.turn)
-        yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm), list(unfold.exit)]
-                                     + [list(q) for q in unfold.path[1:]], speed_fraction=self.free_speed_fraction)
+        k = unfold.turn_index
+        yield from self.mover.turn(yaw0 + unfold.leave_at * unfold.turn)
+        yield from self.mover.follow_turning(arm, [self.robot.arm_joint_values(arm), list(unfold.exit)],
+                                             self.robot.world_yaw(), yaw0 + unfold.turn,
+                                             speed_fraction=self.free_speed_fraction)
+        yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm)] + [list(q) for q in unfold.path[1:k + 1]],
+                                     speed_fraction=self.free_speed_fraction)
+        if k < len(unfold.path) - 1:
+            yield from self.mover.follow_turning(arm, [self.robot.arm_joint_values(arm)]
+                                                 + [list(q) for q in unfold.path[k + 1:]], yaw0 + unfold.turn, yaw0,
+                                                 speed_fraction=self.free_speed_fraction)
         self._arrived(arm, unfold.ready, "leaving its rest pose")
         yield from self.mover.turn(yaw0)
 
@@ -1185,11 +1210,24 @@ class PickPlaceExecutor:
         return None
 
     def _fold(self, arm, unfold):
-        """From the ready pose back to rest the way the arm left it (turn, exit, rest, turn back)."""
+        """From the ready pose back to rest the way the arm left it (turn, exit, rest, turn back): from the home
+        yaw, the robot turns as the arm goes back along the unfold's path to where the unfold turned back
+        (Unfold.turn_at)."""
         yaw0 = self._home_yaw
-        yield from self.mover.turn(yaw0 + unfold.turn)
-        yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm)] + [list(q) for q in unfold.path[-2::-1]]
-                                     + [list(REST[arm])], speed_fraction=self.free_speed_fraction)
+        k = unfold.turn_index
+        back = [list(q) for q in reversed(unfold.path[:k])]
+        if k < len(unfold.path) - 1 and abs(self.robot.world_yaw() - yaw0) <= 0.005:
+            yield from self.mover.follow_turning(arm, [self.robot.arm_joint_values(arm)]
+                                                 + [list(q) for q in reversed(unfold.path[k:-1])], yaw0,
+                                                 yaw0 + unfold.turn, speed_fraction=self.free_speed_fraction)
+        else:
+            yield from self.mover.turn(yaw0 + unfold.turn)
+            back = [list(q) for q in reversed(unfold.path[:-1])]
+        yield from self.mover.follow(arm, [self.robot.arm_joint_values(arm)] + back,
+                                     speed_fraction=self.free_speed_fraction)
+        yield from self.mover.follow_turning(arm, [self.robot.arm_joint_values(arm), list(REST[arm])],
+                                             self.robot.world_yaw(), yaw0 + unfold.leave_at * unfold.turn,
+                                             speed_fraction=self.free_speed_fraction)
         off = float(np.max(np.abs(np.subtract(self.robot.arm_joint_values(arm), REST[arm]))))
         if off > BLOCKED_RAD:
             # something the map does not show held it (an item swept out of the box, --course-fixtures layout
