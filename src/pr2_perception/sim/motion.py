@@ -223,9 +223,7 @@ class ArmPlanner:
         """(path, turn_at) for an Unfold: the path with a configuration added where the robot may start turning
         back (the first of _TURN_BACK_FRACTIONS along it whose turning motion is clear, see turning_clear), or
         the path as it is and -1."""
-        vmax = arm_velocity_limits(self.robot, side)
-        times = np.concatenate([[0.0], np.cumsum([np.max(np.abs(np.subtract(b, a)) / vmax)
-                                                  for a, b in zip(path[:-1], path[1:])])])
+        times = arm_times(path, arm_velocity_limits(self.robot, side))
         for fraction in _TURN_BACK_FRACTIONS:
             t = fraction * times[-1]
             k = min(int(np.searchsorted(times, t, side="right")) - 1, len(path) - 2)
@@ -639,12 +637,18 @@ def arm_velocity_limits(robot, side):
     return np.array([robot._max_velocity[n] for n in robot.arm_joint_names(side)])
 
 
+def arm_times(qs, vmax):
+    """When the arm reaches each of the joint configurations qs (from the first, each segment timed by its slowest
+    joint at the limits vmax, as ArmMover.follow times it): an array, 0 first."""
+    return np.concatenate([[0.0], np.cumsum([np.max(np.abs(np.subtract(b, a)) / vmax)
+                                             for a, b in zip(qs[:-1], qs[1:])])])
+
+
 def turn_schedule(qs, vmax, yaw_from, yaw_to):
     """The base yaw at each of the joint configurations qs when the robot turns from yaw_from to yaw_to while the arm
     follows them: spread in proportion to each segment's time at the joint limits vmax (so the turn and the arm
     start and end together, at one rate throughout)."""
-    times = np.concatenate([[0.0], np.cumsum([np.max(np.abs(np.subtract(b, a)) / vmax)
-                                              for a, b in zip(qs[:-1], qs[1:])])])
+    times = arm_times(qs, vmax)
     fractions = times / times[-1] if times[-1] > 0 else np.linspace(0.0, 1.0, len(qs))
     return [float(yaw_from + (yaw_to - yaw_from) * f) for f in fractions]
 
