@@ -603,6 +603,29 @@ def test_a_slot_is_refused_where_the_arm_going_back_to_rest_would_meet_the_item_
             executor.close()
 
 
+def test_the_release_is_checked_where_the_plan_lets_go(monkeypatch):
+    """The held object and the opening fingers are checked against the box's walls at the slot the plan lets go in
+    (they had been checked at the last slot the planner listed: a snack box let down at the box's end caught the
+    rim, layouts_bench layout 25)."""
+    checked = []
+    real = PickPlaceExecutor._release_blocked
+
+    def recording(points, drop_xy, *args):
+        blocked = real(points, drop_xy, *args)
+        checked.append((tuple(drop_xy), blocked))
+        return blocked
+
+    monkeypatch.setattr(PickPlaceExecutor, "_release_blocked", staticmethod(recording))
+    with _alone("soap2", seed=1) as (sim, target, cmap):
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        try:
+            plan = _first_plan(executor, sim, cmap, target, "left", LEFT_BOX)
+        finally:
+            executor.close()
+    drop = plan.box.point_at(*plan.slot[:2])
+    assert any(not blocked and np.hypot(*np.subtract(xy, drop)) < 0.005 for xy, blocked in checked)  # cm apart
+
+
 def test_the_robot_turns_as_the_arm_leaves_rest_and_as_it_folds_where_that_is_clear():
     """Leaving rest, the arm starts out to its exit before the turn away from the table is done, and the robot
     turns back before the arm is at ready (Unfold.leave_at, turn_at); folding is the same in reverse. Both end
@@ -812,13 +835,13 @@ def test_a_release_is_blocked_where_the_held_object_or_the_opening_fingers_meet_
 
 def test_an_object_that_touches_down_on_something_unknown_goes_to_another_slot():
     """Something in the box the executor neither saw nor remembers (an item that toppled after it was let go):
-    the biscuit box, lowered into the slot it would take first, touches down on it 12 cm above the box's floor,
+    the biscuit box, lowered into the slot it would take first, touches down on it 14 cm above the box's floor,
     its middle above the rim there; the arm backs up, another slot is planned, and it ends in the box beside it."""
     with _alone("biscuits", seed=2) as (sim, target, cmap):
         executor = PickPlaceExecutor(sim, planning_budget_s=None)
         first = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX)
         assert first.support_z == first.box.inner_floor_z            # planned onto the empty box's floor
-        top = first.box.inner_floor_z + 0.12
+        top = first.box.inner_floor_z + 0.14          # the middle 2 cm over the rim (0.12: level with it)
         half_z = (top - first.box.floor_z) / 2
         _unseen_block(sim, (0.05, 0.05, half_z), (*first.box.point_at(*first.slot[:2]), first.box.floor_z + half_z))
         try:

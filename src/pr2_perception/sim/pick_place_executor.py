@@ -733,6 +733,9 @@ class PickPlaceExecutor:
         let_go_high = set()                              # slots (and base yaws) already planned with a high release
         for (offset, side, turned), under_top, carry_yaw, extra, start, xy, carry_z, turn_lift in (
                 o[1:] for o in options):
+            # this option's slot (the release checks had looked at the last slot enumerated above, wherever this
+            # one was: a snack box let down at the box's end caught its rim, layouts_bench layout 25)
+            drop = box.point_at(offset, side)
             if (offset, side, turned, carry_yaw, extra) in let_go_high or (
                     extra and (offset, side, turned, carry_yaw, 0.0) not in let_go_high):
                 continue                 # another route would end the same; the torso higher only to let go lower
