@@ -391,7 +391,7 @@ class PickPlaceExecutor:
         table_z = perceived.table_z
         gx, gy, gz = plan.position
         hang = gz - table_z                              # the held object's bottom is this far below the tool
-        length = max(perceived.estimate.length, 0.03)
+        span = _held_span(perceived.estimate)
         heights = CARRY_HEIGHTS                          # over the table; the carry rises to the box's
         retry = unfold is not None
         if retry:
@@ -423,7 +423,7 @@ class PickPlaceExecutor:
                 continue
             if not retry and yaw and not self.planner.turn_clear(arm, ready, 0.0, yaw, obstacles):
                 continue
-            result = self._plan_from(arm, plan, perceived, box, yaw, ready, candidates, hang, length, unfold, retry)
+            result = self._plan_from(arm, plan, perceived, box, yaw, ready, candidates, hang, span, unfold, retry)
             if result is not None:
                 return result
         if len(reach_failures) == len(yaws) and self._why["descent hits map"] > blocked:
@@ -523,7 +523,7 @@ class PickPlaceExecutor:
         candidates.sort(key=lambda c: c[:2])
         return candidates
 
-    def _plan_from(self, arm, plan, perceived, box, yaw, ready, candidates, hang, length, unfold, retry):
+    def _plan_from(self, arm, plan, perceived, box, yaw, ready, candidates, hang, span, unfold, retry):
         obstacles = self.world.obstacles
         cloud = perceived.obstacles
         for _, _, flip, _, q_above, down, final in candidates[:3]:
@@ -544,10 +544,10 @@ class PickPlaceExecutor:
                 lift = [final[-1]] + final[::-1][1:] + down[::-1][1:]
                 above = self.planner.tool_positions(arm, [q_above])[0]
                 if yaw:                                  # draw the object in before the base turns back with it
-                    drawn = self._draw_in(arm, q_above, above, plan.yaw + flip, hang, length)
+                    drawn = self._draw_in(arm, q_above, above, plan.yaw + flip, hang, span)
                     lift, q_above, above = lift + drawn[1:], drawn[-1], self.planner.tool_positions(arm,
                                                                                                    [drawn[-1]])[0]
-            carry = self._plan_carry(arm, q_above, above, plan.yaw + flip, yaw, box, hang, length,
+            carry = self._plan_carry(arm, q_above, above, plan.yaw + flip, yaw, box, hang, span,
                                      perceived.estimate.height, unfold, _footprint(perceived.estimate, plan),
                                      G.opening_for(plan.mode, plan.expected_width))
             if carry is None:
@@ -558,7 +558,7 @@ class PickPlaceExecutor:
                          torso_first, open_in_transit)
         return None
 
-    def _draw_in(self, arm, q_above, above, yaw, hang, length, radius_m=DRAW_IN_RADIUS_M):
+    def _draw_in(self, arm, q_above, above, yaw, hang, span, radius_m=DRAW_IN_RADIUS_M):
         """Joint path from above the object towards the robot's axis (same height, same gripper yaw) until
         radius_m from it, clear of the map, the held object sweeping nothing: what a turned pick does before the
         base turns back, so the carry starts within easy reach. When something stands in the way, less far in (10
@@ -572,7 +572,7 @@ class PickPlaceExecutor:
                 return [q_above]
             end = (above[0] * radius / r, above[1] * radius / r, above[2])
             path = interpolate_poses(above, end, 0.04)
-            if self._heights.sweep_top(np.asarray(path)[:, :2], 0.5 * length) > above[2] - hang - CARRY_CLEARANCE_M:
+            if self._heights.sweep_top(np.asarray(path)[:, :2], 0.5 * span) > above[2] - hang - CARRY_CLEARANCE_M:
                 continue
             chain = self.planner.ik_chain(arm, q_above, [(w, orn) for w in path[1:]], max_joint_step=0.4,
                                           seed_is_on_path=True)
@@ -616,33 +616,33 @@ class PickPlaceExecutor:
         finally:
             self.planner._restore(arm, saved)
 
-    def _turn_lift(self, arm, q, tool, yaw_from, yaw_to, hang, length):
+    def _turn_lift(self, arm, q, tool, yaw_from, yaw_to, hang, span):
         """The torso lift (0, or of TURN_TORSO_LIFTS, smallest first) at which the robot can turn from yaw_from to
         yaw_to holding the object at q (_turn_clear_holding), the torso rising first where it holds it: None when
         none is clear. A tall object held over the table sweeps its neighbours as the base turns, at any height the
         arm reaches (layouts_bench: 30 of 79 failed picks had carries refused for it, and the snack boxes retried
         last were let go on piles); 15 cm higher it clears them. The torso rises at yaw_from and the robot turns
         with it there as _torso_clear checks a rise (the tucked arm's elbow passes the side table's front edge)."""
-        if self._turn_clear_holding(arm, q, tool, yaw_from, yaw_to, hang, length):
+        if self._turn_clear_holding(arm, q, tool, yaw_from, yaw_to, hang, span):
             return 0.0
         yaws = np.linspace(yaw_from, yaw_to, max(2, int(math.ceil(abs(yaw_to - yaw_from) / 0.1)) + 1))
         for lift in TURN_TORSO_LIFTS:
             arc = [_rotate_xy((tool[0], tool[1], tool[2] + lift), a - yaw_from) for a in yaws]
             # the turn checked as turn_clear does, the tucked arm let into the voxels as while the torso rises
-            if (G.held_object_hits(arc, hang, 0.5 * length, self._map_points) <= MAP_HIT_TOLERANCE
+            if (G.held_object_hits(arc, hang, 0.5 * span, self._map_points) <= MAP_HIT_TOLERANCE
                     and self._torso_clear(arm, q, lift, yaw_from)
                     and self._robot_clear(arm, q, yaws, [lift], margin_m=0.01)):
                 return lift
         return None
 
-    def _turn_clear_holding(self, arm, q, tool, yaw_from, yaw_to, hang, length):
+    def _turn_clear_holding(self, arm, q, tool, yaw_from, yaw_to, hang, span):
         """The robot turning from yaw_from to yaw_to holding the object at q (the tool at `tool` at yaw_from): the
         arm clear of the map, the object's arc clear of what is on the table and in the map."""
         if not self.planner.turn_clear(arm, q, yaw_from, yaw_to, self.world.obstacles):
             return False
         arc = [_rotate_xy(tool, a - yaw_from)
                for a in np.linspace(yaw_from, yaw_to, max(2, int(abs(yaw_to - yaw_from) / 0.05)))]
-        hits = G.held_object_hits(arc, hang, 0.5 * length, self._map_points)
+        hits = G.held_object_hits(arc, hang, 0.5 * span, self._map_points)
         return hits <= MAP_HIT_TOLERANCE
 
     def _route_shapes(self, arm, start_xy, end_xy):
@@ -666,7 +666,7 @@ class PickPlaceExecutor:
             shapes.append((xy, float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))))
         return shapes
 
-    def _plan_carry(self, arm, q_start, above, yaw, pick_yaw, box, hang, length, height, unfold, footprint, opening,
+    def _plan_carry(self, arm, q_start, above, yaw, pick_yaw, box, hang, span, height, unfold, footprint, opening,
                     budget=8, in_box_only=False):
         """From above the object (the arm at q_start, the tool at `above` with the gripper at `yaw`, the base turned
         to pick_yaw, torso down) to a free slot of the dropbox and down into it, and back to the ready pose:
@@ -689,7 +689,7 @@ class PickPlaceExecutor:
         across_box = G.wrap_half_turn(box.long_yaw + math.pi / 2)   # fingers closing across the box
         along_box = G.wrap_half_turn(box.long_yaw)
         turn = math.copysign(CARRY_TURN_RAD, box.centre[1])
-        radius = 0.5 * length
+        radius = 0.5 * span
         half_along, half_across = footprint
         ranked = drop_slots(self._placed[key], half_along, half_across, (-1.0, 1.0), box.inner_half_long(),
                             box.inner_half_short(), min_apart_m=0.03, turnable=True, reach_first=SLOT_RANGE,
@@ -713,7 +713,7 @@ class PickPlaceExecutor:
             for carry_yaw in ((0.0, turn) if (offset, side, under_top, turned) in near else (turn,)):
                 if carry_yaw not in turn_ok:
                     turn_ok[carry_yaw] = 0.0 if carry_yaw == pick_yaw else self._turn_lift(
-                        arm, q_start, above, pick_yaw, carry_yaw, hang, length)
+                        arm, q_start, above, pick_yaw, carry_yaw, hang, span)
                 if turn_ok[carry_yaw] is None:
                     self._why["turn holding the object"] += 1
                     continue
@@ -1162,7 +1162,7 @@ class PickPlaceExecutor:
         with self.planner.at_yaw(plan.carry_yaw), self.planner.at_torso(0.0):
             above = self.planner.tool_positions(arm, [q])[0]
         carry = self._plan_carry(arm, q, above, plan.release_yaw, plan.carry_yaw, plan.box,
-                                 plan.grasp.position[2] - perceived.table_z, max(perceived.estimate.length, 0.03),
+                                 plan.grasp.position[2] - perceived.table_z, _held_span(perceived.estimate),
                                  perceived.estimate.height, plan.unfold, _footprint(perceived.estimate, plan.grasp),
                                  G.opening_for(plan.grasp.mode, plan.grasp.expected_width), in_box_only=True)
         if carry is None:
@@ -1457,6 +1457,14 @@ def _solid_to_table(cmap, table_z, leaf_m=0.02):
         levels = np.arange(z - leaf_m, table_z + 0.5 * leaf_m, -leaf_m)
         fill.append(np.column_stack([np.full(len(levels), x), np.full(len(levels), y), levels]))
     return np.vstack([cmap] + fill) if fill else cmap
+
+
+def _held_span(estimate):
+    """The widest the object is across, at any yaw (its footprint's diagonal, at least 3 cm): the sweeps of a held
+    object (carries, turns, drawing in) are circles of half this round the tool. Half its length had left the
+    corners of a snack box out: turning back with it from the pick, it pushed the book beside it 9 cm
+    (layouts_bench layout 29)."""
+    return max(math.hypot(estimate.width, estimate.length), 0.03)
 
 
 def _footprint(estimate, grasp):
