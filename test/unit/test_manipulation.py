@@ -26,7 +26,7 @@ from pr2_perception.perception.pipeline import PerceptionPipeline  # noqa: E402
 from pr2_perception.sim.models import reset_model_pose  # noqa: E402
 from pr2_perception.sim.motion import ArmMover, run_steps  # noqa: E402
 from pr2_perception.sim.pick_place_executor import (  # noqa: E402
-    PickPlaceExecutor, PickPlaceOutcome, PlanCall, drive, run_scene,
+    PickPlaceExecutor, PickPlaceOutcome, PlanCall, _held_span, drive, run_scene,
 )
 from pr2_perception.sim.robot import REST  # noqa: E402
 from pr2_perception.sim.world import Placement, SceneSpec, Simulator  # noqa: E402
@@ -802,6 +802,18 @@ def test_an_object_lost_in_the_lift_is_a_grasp_that_did_not_hold():
         states = sim.object_states()
         assert np.hypot(*np.subtract(states["soap2"].position[:2], truth["soap2"][:2])) < 0.1   # on the table
         _arm_home(sim, "left")
+
+
+def test_a_held_objects_sweep_reaches_its_corners():
+    """A snack box's footprint (0.122 x 0.161 m) held with the tool over its middle: a point 1 mm inside a corner is
+    in the sweep of half its span round the tool, not of half its length (which had let it push a book aside)."""
+    snacks = SimpleNamespace(width=0.122, length=0.161)
+    assert _held_span(snacks) == pytest.approx(math.hypot(0.122, 0.161))
+    corner = [[0.0805 - 0.001, 0.061 - 0.001, 0.75]]
+    tool = [(0.0, 0.0, 0.9)]
+    assert G.held_object_hits(tool, 0.2, 0.5 * _held_span(snacks), corner) == 1
+    assert G.held_object_hits(tool, 0.2, 0.5 * snacks.length, corner) == 0
+    assert _held_span(SimpleNamespace(width=0.005, length=0.01)) == 0.03      # never a needle
 
 
 def test_a_release_is_blocked_where_the_held_object_or_the_opening_fingers_meet_a_wall():
