@@ -14,7 +14,8 @@ than the gripper's touched (ground truth: contacts) is listed with those links: 
 put it out of the box.
 
     python3 bench/layouts_bench.py [--layouts 30] [--first-seed 0 | --seeds S ...] [--models-dir DIR]
-                                   [--course-fixtures] [--model results/model.npz] [--budget 6.0] [-v]
+                                   [--course-fixtures] [--model results/model.npz] [--budget 6.0]
+                                   [--order tallest_first|pick_list] [-v]
 
 --course-fixtures writes a Gazebo-format fixture library laid out like the course's (a `table` and a `dropbox`
 whose link is yawed inside its SDF, with a concave open-box mesh collision) to a temporary folder and uses it
@@ -36,7 +37,7 @@ sys.path.insert(0, os.path.join(ROOT, "src"))
 from pr2_perception.manipulation.collision_map import LOOK_AROUND_YAWS, CollisionMap  # noqa: E402
 from pr2_perception.manipulation.pick_list import PickItem, read_dropboxes  # noqa: E402
 from pr2_perception.manipulation.pick_place import Detection  # noqa: E402
-from pr2_perception.manipulation.pick_session import PickSession  # noqa: E402
+from pr2_perception.manipulation.pick_session import ORDERS, PickSession  # noqa: E402
 from pr2_perception.evaluation.outcomes import ended_outside, in_dropbox, wilson_interval  # noqa: E402
 from pr2_perception.sim.layouts import layout_scene_num, random_layout  # noqa: E402
 from pr2_perception.sim.motion import ArmMover, run_steps  # noqa: E402
@@ -68,7 +69,7 @@ def rejected_note(outcome):
 
 
 def run_world(scene, pick_list, dropboxes, recognizer, models_dirs, seed, scene_num, max_attempts=2,
-              planning_budget_s=2.0):
+              planning_budget_s=2.0, order=ORDERS[0]):
     started = time.perf_counter()
     box_of = {item.name: f"dropbox_{next(b.name for b in dropboxes if b.group == item.group)}" for item in pick_list}
     with Simulator(models_dirs=models_dirs, seed=seed) as sim:
@@ -83,7 +84,7 @@ def run_world(scene, pick_list, dropboxes, recognizer, models_dirs, seed, scene_
         sim.step_listeners.append(watch)
         cmap = CollisionMap()
         look_around(sim, cmap)
-        session = PickSession(scene_num, pick_list, dropboxes, max_attempts=max_attempts)
+        session = PickSession(scene_num, pick_list, dropboxes, max_attempts=max_attempts, order=order)
         executor = PickPlaceExecutor(sim, planning_budget_s=planning_budget_s)
         outcomes = []
         try:
@@ -136,6 +137,8 @@ def main(argv=None):
     parser.add_argument("--min-confidence", type=float, default=0.6)
     parser.add_argument("--budget", type=float, default=DEFAULT_PLANNING_BUDGET_S,
                         help="planning wall-time budget per request, s (0: unlimited; default %(default)s)")
+    parser.add_argument("--order", choices=ORDERS, default=ORDERS[0],
+                        help="the order picks are made in (manipulation.pick_session; default %(default)s)")
     parser.add_argument("-v", "--verbose", action="store_true")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.ERROR, format="%(name)s: %(message)s")
@@ -165,7 +168,7 @@ def main(argv=None):
     rows = []
     for name, scene, items, seed, num in worlds:
         r = run_world(scene, items, dropboxes, recognizer, models_dirs, seed, num,
-                      planning_budget_s=args.budget or None)
+                      planning_budget_s=args.budget or None, order=args.order)
         rows.append(r)
         med = statistics.median(r["times"]) if r["times"] else float("nan")
         print(f"{name:>12} {r['items']:>5} {r['correct']:>6} {r['dropped']:>7} {len(r['knocked']):>7} "

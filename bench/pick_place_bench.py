@@ -9,6 +9,7 @@ box and off the table at the end: layouts_bench.run_world), knocked over,
 simulated seconds per pick.
 
     python3 bench/pick_place_bench.py [--scenes 1 2 3] [--seeds 0 1 2] [--model results/model.npz] [--reverse]
+                                      [--order tallest_first|pick_list]
 """
 import argparse
 import os
@@ -21,6 +22,7 @@ sys.path.insert(0, os.path.join(HERE, "..", "src"))
 
 from layouts_bench import ROOT, rejected_note, load_recognizer, run_world  # noqa: E402
 
+from pr2_perception.manipulation.pick_session import ORDERS  # noqa: E402
 from pr2_perception.manipulation.pick_list import read_dropboxes, read_pick_list  # noqa: E402
 from pr2_perception.sim.pick_place_executor import DEFAULT_PLANNING_BUDGET_S  # noqa: E402
 from pr2_perception.sim.world import SceneSpec  # noqa: E402
@@ -33,6 +35,9 @@ def main(argv=None):
     parser.add_argument("--model", default=os.path.join(ROOT, "results", "model.npz"))
     parser.add_argument("--min-confidence", type=float, default=0.6)
     parser.add_argument("--reverse", action="store_true", help="each pick list in reverse order")
+    parser.add_argument("--order", choices=ORDERS, default=ORDERS[0],
+                        help="the order picks are made in (manipulation.pick_session; default %(default)s: "
+                             "pick_list makes --reverse pick in reverse)")
     parser.add_argument("--budget", type=float, default=DEFAULT_PLANNING_BUDGET_S,
                         help="planning wall-time budget per request, s (0: unlimited; default %(default)s)")
     args = parser.parse_args(argv)
@@ -41,7 +46,8 @@ def main(argv=None):
         return 2
     recognizer = load_recognizer(args.model, args.min_confidence)
     dropboxes = read_dropboxes(os.path.join(ROOT, "config", "dropbox.yaml"))
-    print(f"perception: ObjectRecognizer with {args.model}" + ("; pick lists reversed" if args.reverse else ""))
+    print(f"perception: ObjectRecognizer with {args.model}" + ("; pick lists reversed" if args.reverse else "")
+          + f"; picks {args.order.replace('_', ' ')}")
     print(f"\n{'scene':>5} {'seed':>4} {'items':>5} {'in box':>6} {'dropped':>7} {'knocked':>7} "
           f"{'sim s/pick med':>14} {'max':>6} {'wall s':>7}", flush=True)
     rows = []
@@ -50,7 +56,7 @@ def main(argv=None):
         items = items[::-1] if args.reverse else items
         for seed in args.seeds:
             r = run_world(SceneSpec.load(scene), items, dropboxes, recognizer, [], seed, scene,
-                          planning_budget_s=args.budget or None)
+                          planning_budget_s=args.budget or None, order=args.order)
             rows.append(r)
             med = statistics.median(r["times"]) if r["times"] else float("nan")
             top = max(r["times"]) if r["times"] else float("nan")

@@ -25,6 +25,8 @@
   <arg name="perception" default="$(eval model != '')"/>
   <arg name="output_dir" default="."/>
   <arg name="execute" default="false"/>
+  <!-- with execute, the order picks are made in: tallest_first (packs the boxes) or pick_list -->
+  <arg name="pick_order" default="tallest_first"/>
   <arg name="backend" default="auto"/>
   <arg name="min_confidence" default="0.6"/>
   <!-- BLAS/OpenMP threads perception_node may use (0: one per core; more only spin on a frame's small algebra) -->
@@ -57,6 +59,7 @@
     <param name="backend" value="$(arg backend)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
     <param name="execute" value="$(arg execute)"/>
+    <param name="pick_order" value="$(arg pick_order)"/>
     <param name="min_confidence" value="$(arg min_confidence)"/>
     <param name="compute_threads" value="$(arg compute_threads)"/>
   </node>

@@ -4,6 +4,7 @@ import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[2]
@@ -58,3 +59,18 @@ def test_launch_arguments_for_own_scenes_and_rviz():
     assert {p.get("name"): p.get("value") for p in sim.findall("param")}["world"] == "$(arg world)"
     loads = [r.get("file") for r in root.findall("rosparam")]
     assert "$(arg pick_list)" in loads and "$(arg dropbox)" in loads
+
+
+def test_the_pick_order_is_a_launch_arg_the_node_checks():
+    from pr2_perception.manipulation.pick_session import ORDERS
+    from pr2_perception.perception.config import ConfigError
+    from pr2_perception.ros.perception_node import PerceptionNodeConfig
+    root = ET.parse(LAUNCH).getroot()
+    default = {a.get("name"): a.get("default") for a in root.findall("arg")}["pick_order"]
+    node = next(n for n in root.iter("node") if n.get("type") == "perception_node")
+    assert {p.get("name"): p.get("value") for p in node.findall("param")}["pick_order"] == "$(arg pick_order)"
+    assert default in ORDERS and PerceptionNodeConfig.from_params({"model_path": "m.npz"}).pick_order == default
+    assert PerceptionNodeConfig.from_params({"model_path": "m.npz", "pick_order": "pick_list"}).pick_order == \
+        "pick_list"
+    with pytest.raises(ConfigError, match="pick_order"):
+        PerceptionNodeConfig.from_params({"model_path": "m.npz", "pick_order": "shortest_first"})

@@ -1,7 +1,9 @@
 """manipulation.pick_session: the pick list one request at a time, from fresh detections."""
+import numpy as np
 import pytest
 from pick_helpers import DROPBOXES, PICK_LIST_2, det
 
+from pr2_perception.manipulation.pick_list import PickItem
 from pr2_perception.manipulation.pick_session import PickSession
 
 SCENE_2 = [det("biscuits", 0.57, -0.25), det("soap", 0.56, 0.0), det("book", 0.59, 0.28), det("soap2", 0.46, 0.23),
@@ -50,3 +52,62 @@ def test_nothing_pending_seen_is_none():
     session = PickSession(2, PICK_LIST_2, DROPBOXES)
     assert session.next_request([]) is None and not session.finished
     assert session.summary()["never_seen"] == [i.name for i in PICK_LIST_2]
+
+
+def standing(label, x, y, height_m):
+    """A detection of an object height_m tall (to a few mm) standing on the table."""
+    return det(label, x, y, z=0.61 + height_m / 2, spread=height_m / 2, n=400)
+
+
+# scene 2's objects at the course's heights (../shared/reference.md)
+SCENE_2_STANDING = [standing("biscuits", 0.57, -0.25, 0.157), standing("soap", 0.56, 0.0, 0.105),
+                    standing("book", 0.59, 0.28, 0.204), standing("soap2", 0.46, 0.23, 0.102),
+                    standing("glue", 0.63, 0.13, 0.129)]
+
+
+def picked_order(session, detections, succeeds=lambda name: True):
+    asked = []
+    while not session.finished:
+        req = session.next_request(detections)
+        asked.append(req.object_name)
+        session.record(req, succeeds(req.object_name), "")
+    return asked
+
+
+def test_tallest_first_picks_by_the_detections_heights_and_ties_go_in_pick_list_order():
+    # soap (0.105 m) and soap2 (0.102 m) are one height step apart at most: pick-list order between them
+    assert picked_order(PickSession(2, PICK_LIST_2, DROPBOXES), SCENE_2_STANDING) == [
+        "book", "biscuits", "glue", "soap", "soap2"]
+    reversed_list = PickSession(2, PICK_LIST_2[::-1], DROPBOXES)
+    assert picked_order(reversed_list, SCENE_2_STANDING) == ["book", "biscuits", "glue", "soap2", "soap"]
+
+
+def test_tallest_first_still_retries_failed_items_after_the_untried_ones():
+    session = PickSession(2, PICK_LIST_2, DROPBOXES, max_attempts=2)
+    assert picked_order(session, SCENE_2_STANDING, succeeds=lambda name: name != "book") == [
+        "book", "biscuits", "glue", "soap", "soap2", "book"]
+
+
+def test_pick_list_order_ignores_heights():
+    session = PickSession(2, PICK_LIST_2, DROPBOXES, order="pick_list")
+    assert picked_order(session, SCENE_2_STANDING) == [i.name for i in PICK_LIST_2]
+
+
+def test_a_height_is_taken_from_finite_points_only():
+    book = standing("book", 0.59, 0.28, 0.204)
+    book.points[:5, 2] = np.nan                     # a cluster with NaN rows is ranked on the others
+    glue = standing("glue", 0.63, 0.13, 0.129)
+    session = PickSession(2, [PickItem("glue", "red"), PickItem("book", "red")], DROPBOXES)
+    assert session.next_request([glue, book]).object_name == "book"
+
+
+def test_an_unknown_order_is_refused():
+    with pytest.raises(ValueError, match="order must be one of"):
+        PickSession(2, PICK_LIST_2, DROPBOXES, order="shortest_first")
+
+
+def test_tallest_first_goes_by_an_objects_own_height_not_by_how_high_it_stands():
+    shelf = standing("soap", 0.56, 0.0, 0.105)
+    shelf.points[:, 2] += 0.3                        # on a shelf 0.3 m above the table: still the shorter one
+    session = PickSession(2, PICK_LIST_2[:2], DROPBOXES)
+    assert session.next_request([standing("biscuits", 0.57, -0.25, 0.157), shelf]).object_name == "biscuits"

@@ -19,7 +19,7 @@ from ..evaluation.outcomes import in_dropbox
 from ..manipulation.collision_map import CollisionMap
 from ..manipulation.pick_list import read_dropboxes, read_pick_list
 from ..manipulation.pick_place import Detection, plan_pick_place, send_to_yaml, write_output_yaml
-from ..manipulation.pick_session import PickSession
+from ..manipulation.pick_session import ORDERS, PickSession
 from ..perception.recognition import ObjectRecognizer
 from ..perception.views import merge_views, seen_in_world, to_heading_frame, to_world_frame
 from ..resources import config_path, results_dir
@@ -59,6 +59,8 @@ def build_parser():
     parser.add_argument("--planning-budget-s", type=float, default=CHALLENGE_PLANNING_BUDGET_S,
                         help="planning wall time per request, s (0: unlimited; default %(default)s)")
     parser.add_argument("--max-attempts", type=int, default=2, help="picks tried per item (default %(default)s)")
+    parser.add_argument("--order", choices=ORDERS, default=ORDERS[0],
+                        help="the order picks are made in (manipulation.pick_session; default %(default)s)")
     return parser
 
 
@@ -150,7 +152,7 @@ def pick_everything(sim, recognizer, scene_num, pick_list, dropboxes, args, cmap
     with the robot's home at that heading, until nothing pending is seen there. The map: the surroundings seen at
     the start plus each heading's latest look (its table, all planes, and objects), the target left out. Returns
     the session and the outcomes and the items in their correct box at the end."""
-    session = PickSession(scene_num, pick_list, dropboxes, max_attempts=args.max_attempts)
+    session = PickSession(scene_num, pick_list, dropboxes, max_attempts=args.max_attempts, order=args.order)
     outcomes = []
     executor = PickPlaceExecutor(sim, planning_budget_s=args.planning_budget_s or None)
     try:

@@ -7,10 +7,16 @@ an item whose pick failed is tried again up to max_attempts times in all. pr2_mo
 perception_node's stable results; the benches drive one in-process.
 """
 import logging
+import math
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
+import numpy as np
+
 from .pick_place import Detection, PickPlaceRequestData, make_yaml_dict, plan_pick_place
+
+ORDERS = ("tallest_first", "pick_list")
+HEIGHT_STEP_M = 0.02     # heights this close count as one (cluster noise): the pick list's order decides
 
 
 @dataclass
@@ -23,7 +29,11 @@ class ItemRecord:
 
 
 class PickSession:
-    def __init__(self, test_scene_num, pick_list, dropboxes, max_attempts=2, arm_for_group=None, logger=None):
+    def __init__(self, test_scene_num, pick_list, dropboxes, max_attempts=2, arm_for_group=None, logger=None,
+                 order="tallest_first"):
+        if order not in ORDERS:
+            raise ValueError(f"order must be one of {ORDERS}, got {order!r}")
+        self.order = order
         self.scene = test_scene_num
         self.pick_list = list(pick_list)
         self.dropboxes = list(dropboxes)
@@ -45,8 +55,13 @@ class PickSession:
 
     def next_request(self, detections: List[Detection]) -> Optional[PickPlaceRequestData]:
         """The request for the first pending item these detections include, or None (nothing pending is seen).
-        Items not tried yet go first, in pick-list order; then those whose pick failed (what blocked them may
-        have gone since: a neighbour picked, the object nudged), least tried first."""
+        Items not tried yet go first; then those whose pick failed (what blocked them may have gone since: a
+        neighbour picked, the object nudged), least tried first. Among those, order "tallest_first" takes the
+        tallest detection (its points' z extent, in HEIGHT_STEP_M steps: its own height, on a table or a
+        shelf), then pick-list order; "pick_list" only the latter. Tallest first packs a box as first-fit
+        decreasing does: a tall item needs the box's floor and room for the arm round it, a flat one fits on
+        top of others, and the last snack box or book for a filling box was what had been left on the table
+        (bench/layouts_bench.py)."""
         pending = sorted(self.pending, key=lambda i: self.items[i.name].attempts)   # stable: pick-list order
         if not pending:
             return None
@@ -55,7 +70,9 @@ class PickSession:
         if not plan.requests:
             return None
         order = {i.name: k for k, i in enumerate(pending)}
-        return min(plan.requests, key=lambda r: order[r.object_name])
+        heights = _heights(detections) if self.order == "tallest_first" else {}
+        return min(plan.requests, key=lambda r: (self.items[r.object_name].attempts,
+                                                 -heights.get(r.object_name, 0), order[r.object_name]))
 
     def record(self, request: PickPlaceRequestData, success: bool, message: str = ""):
         item = self.items[request.object_name]
@@ -71,4 +88,16 @@ class PickSession:
         return {"placed": placed, "failed": failed, "never_seen": never}
 
 
-__all__ = ["PickSession", "ItemRecord"]
+def _heights(detections):
+    """label -> the z extent of its detections' finite points (the tallest, for a label seen twice), in
+    HEIGHT_STEP_M steps."""
+    heights = {}
+    for d in detections:
+        z = np.asarray(d.points, dtype=np.float64).reshape(-1, np.shape(d.points)[-1])[:, 2]
+        z = z[np.isfinite(z)]
+        if len(z):
+            heights[d.label] = max(heights.get(d.label, -math.inf), round(float(np.ptp(z)) / HEIGHT_STEP_M))
+    return heights
+
+
+__all__ = ["PickSession", "ItemRecord", "ORDERS"]

@@ -27,13 +27,14 @@ from ..perception.config import ConfigError, PipelineConfig, flat_parameters, fr
 from ..perception.model_file import load_model
 from ..perception.pipeline import PerceptionPipeline
 from ..perception.recognition import ObjectRecognizer
+from ..manipulation.pick_session import ORDERS
 from ..process_memory import keep_freed_memory
 from ..validation import Checked, InputError, spec
 from .pr2_mover import Pr2Mover
 
 USAGE = """usage: rosrun pr2_perception perception_node _model_path:=MODEL.npz [_backend:=auto] [_min_confidence:=0.6]
-             [_output_dir:=DIR] [_stable_frames:=3] [_execute:=false] [_frame_id:=world] [_compute_threads:=1]
-             [pipeline params...]
+             [_output_dir:=DIR] [_stable_frames:=3] [_execute:=false] [_pick_order:=tallest_first|pick_list]
+             [_frame_id:=world] [_compute_threads:=1] [pipeline params...]
 
 Subscribes /pr2/world/points (remappable: /pr2/world/points:=/your/points). Publishes /pcl_noise_filtered,
 /pcl_downsampled, /pcl_passthrough, /pcl_table, /pcl_objects, /pcl_cluster, /object_markers (MarkerArray) and
@@ -66,6 +67,7 @@ class PerceptionNodeConfig(Checked):
     warn_period_s: float = spec(5.0, gt=0)
     slow_cloud_s: float = spec(0.5, gt=0)  # a cloud taking longer is logged with where its time went
     look_around: bool = True       # with execute: turn to the side tables for the collision map first
+    pick_order: str = spec(ORDERS[0], choices=ORDERS)   # with execute: manipulation.pick_session's order
     turn_tolerance_rad: float = spec(0.01, gt=0)
     turn_timeout_s: float = spec(60.0, gt=0)
     compute_threads: int = spec(1, ge=0)   # BLAS/OpenMP threads (0: one per core); see compute_threads.py

@@ -188,7 +188,7 @@ class Pr2Mover:
             self.look_around()
         self._mark_fresh()
         call = rospy.ServiceProxy("pick_place_routine", PickPlace)
-        session = PickSession(scene, pick_list, dropboxes)
+        session = PickSession(scene, pick_list, dropboxes, order=self.config.pick_order)
         while not session.finished and not rospy.is_shutdown():
             recognition = self._stable_recognition()
             if recognition is None:
