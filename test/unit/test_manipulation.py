@@ -17,6 +17,8 @@ import pytest
 
 p = pytest.importorskip("pybullet")
 
+from pick_helpers import box_cluster  # noqa: E402
+
 from pr2_perception.evaluation.outcomes import in_dropbox, knocked_objects  # noqa: E402
 from pr2_perception.evaluation.scenes import true_surface_centroids  # noqa: E402
 from pr2_perception.manipulation import grasp as G  # noqa: E402
@@ -33,22 +35,6 @@ from pr2_perception.sim.world import Placement, SceneSpec, Simulator  # noqa: E4
 
 LEFT_BOX = (0.0, 0.71, 0.605)
 RIGHT_BOX = (0.0, -0.71, 0.605)
-
-
-def box_cluster(size, yaw, centre=(0.55, 0.1), table_z=0.61, spacing=0.003, noise=0.0, seed=0):
-    """Points a head camera sees of a box on the table: its top face and the side facing the robot (-x before
-    turning), turned by yaw about its centre."""
-    sx, sy, sz = size
-    rng = np.random.default_rng(seed)
-    u, v = np.meshgrid(np.arange(-sx / 2, sx / 2, spacing), np.arange(-sy / 2, sy / 2, spacing))
-    top = np.stack([u.ravel(), v.ravel(), np.full(u.size, table_z + sz)], axis=1)
-    w, h = np.meshgrid(np.arange(-sy / 2, sy / 2, spacing), np.arange(table_z, table_z + sz, spacing))
-    front = np.stack([np.full(w.size, -sx / 2), w.ravel(), h.ravel()], axis=1)
-    pts = np.concatenate([top, front])
-    c, s = math.cos(yaw), math.sin(yaw)
-    xy = pts[:, :2] @ np.array([[c, s], [-s, c]]) + np.asarray(centre)
-    pts = np.column_stack([xy, pts[:, 2]])
-    return pts + rng.normal(0.0, noise, pts.shape) if noise else pts
 
 
 def line_angle_error(a, b):
