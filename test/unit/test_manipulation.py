@@ -153,6 +153,20 @@ def test_when_both_grasps_meet_a_neighbour_the_one_meeting_less_goes_first():
         G.grasp_candidates(alone)[0].collisions == 0                    # clear of everything still goes first
 
 
+def test_grasp_crowding_is_the_fewest_neighbour_points_any_grasp_sweeps():
+    """From clusters alone: a 6 cm square box with a box 1 cm beyond one side still has the grasp across the
+    other; with a box beyond each side both grasps sweep a neighbour."""
+    target = box_cluster((0.06, 0.06, 0.10), 0.0, centre=(0.5, 0.0))
+    beyond_x = box_cluster((0.05, 0.05, 0.10), 0.0, centre=(0.565, 0.0))
+    beyond_y = box_cluster((0.05, 0.05, 0.10), 0.0, centre=(0.5, 0.065))
+    assert G.grasp_crowding(target, np.zeros((0, 3))) == 0
+    assert G.grasp_crowding(target, beyond_x) == 0
+    assert G.grasp_crowding(target, np.vstack([beyond_x, beyond_y])) >= 100
+    assert G.grasp_crowding(beyond_x, np.vstack([target, beyond_y])) == 0      # it can be grasped across y
+    assert G.grasp_crowding(box_cluster((0.2, 0.25, 0.04), 0.0), beyond_x) is None   # no grasp fits
+    assert G.grasp_crowding(target[:5], beyond_x) is None
+
+
 def test_gripper_constants_match_the_urdf():
     sim = Simulator()
     try:

@@ -16,7 +16,7 @@ x 0.04), y outward from the gripper's mid-plane, q the finger joint (0..0.045):
     wide jaw    x 0.050..0.085, inner face at q + 0.041       opening 0.082..0.172
 """
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Optional
 
 import numpy as np
@@ -262,6 +262,11 @@ def estimate_object(points, pick_position, table_z=None, radius_m=0.25, cell_m=0
     obstacles = sel[(point_label != target) & (point_label > 0)]
     if len(obj) < 10:
         return empty
+    return _estimate(obj, table_z, obstacles)
+
+
+def _estimate(obj, table_z, obstacles) -> ObjectEstimate:
+    """The estimate of an object's points: grasp yaw across its footprint's narrow side, extents, robust top."""
     yaw = grasp_yaw_from_cluster(obj)
     width, length, centre = extents_along(obj[:, :2], yaw)
     top_z = float(np.percentile(obj[:, 2], 98))
@@ -285,10 +290,7 @@ def _estimate_in_cells(sel, ij, occupied, origin, n, cell_m, target, table_z, ab
     if len(obj) < 10:                      # the fresh frame barely shows it: the cluster itself
         obj = target
     obstacles = sel[(~grown[ij[:, 0], ij[:, 1]] | over) & dense]
-    yaw = grasp_yaw_from_cluster(obj)
-    width, length, centre = extents_along(obj[:, :2], yaw)
-    top_z = float(np.percentile(obj[:, 2], 98))
-    return ObjectEstimate(True, centre, top_z, float(table_z), yaw, width, length, obj, obstacles)
+    return _estimate(obj, table_z, obstacles)
 
 
 # --- choosing the grasp ---------------------------------------------------------------------------------------------
@@ -402,6 +404,21 @@ def grasp_candidates(estimate: ObjectEstimate, grasp_yaw=None, opening_step_m=0.
         if plan is not None:
             ranked.append(((0, rank) if plan.collisions == 0 else (1, plan.collisions, rank), plan))
     return [plan for _, plan in sorted(ranked, key=lambda c: c[0])]
+
+
+def grasp_crowding(cluster, neighbours, opening_step_m=0.005, reach_m=0.3) -> Optional[int]:
+    """The fewest of the neighbours' points (other objects' clusters) that any grasp of this cluster would sweep
+    with its open fingers (grasp_candidates, the table taken at the cluster's bottom); None when no grasp fits
+    it or it has too few points. From perception's clusters alone: what deciding the order of the picks can
+    know before the arm moves."""
+    obj = _xyz(cluster)
+    if len(obj) < 10:
+        return None
+    est = _estimate(obj, float(obj[:, 2].min()), None)
+    near = _xyz(neighbours)
+    near = near[np.hypot(near[:, 0] - est.centre[0], near[:, 1] - est.centre[1]) < reach_m]   # the rest cannot count
+    candidates = grasp_candidates(replace(est, obstacles=near), opening_step_m=opening_step_m)
+    return candidates[0].collisions if candidates else None
 
 
 def plan_grasp(estimate: ObjectEstimate, grasp_yaw=None, opening_step_m=0.005) -> Optional[GraspPlan]:
