@@ -25,7 +25,8 @@
   <arg name="perception" default="$(eval model != '')"/>
   <arg name="output_dir" default="."/>
   <arg name="execute" default="false"/>
-  <!-- with execute, the order picks are made in: tallest_first (packs the boxes) or pick_list -->
+  <!-- with execute, the order picks are made in: tallest_first (items hemmed in by neighbours last, then the tallest
+       first: packs the boxes) or pick_list -->
   <arg name="pick_order" default="tallest_first"/>
   <arg name="backend" default="auto"/>
   <arg name="min_confidence" default="0.6"/>

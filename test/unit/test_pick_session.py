@@ -1,9 +1,10 @@
 """manipulation.pick_session: the pick list one request at a time, from fresh detections."""
 import numpy as np
 import pytest
-from pick_helpers import DROPBOXES, PICK_LIST_2, det
+from pick_helpers import DROPBOXES, PICK_LIST_2, box_cluster, det
 
 from pr2_perception.manipulation.pick_list import PickItem
+from pr2_perception.manipulation.pick_place import Detection
 from pr2_perception.manipulation.pick_session import PickSession
 
 SCENE_2 = [det("biscuits", 0.57, -0.25), det("soap", 0.56, 0.0), det("book", 0.59, 0.28), det("soap2", 0.46, 0.23),
@@ -111,3 +112,26 @@ def test_tallest_first_goes_by_an_objects_own_height_not_by_how_high_it_stands()
     shelf.points[:, 2] += 0.3                        # on a shelf 0.3 m above the table: still the shorter one
     session = PickSession(2, PICK_LIST_2[:2], DROPBOXES)
     assert session.next_request([standing("biscuits", 0.57, -0.25, 0.157), shelf]).object_name == "biscuits"
+
+
+def boxed(label, size, centre):
+    return Detection(label, box_cluster(size, 0.0, centre=centre), 0.9)
+
+
+def test_tallest_first_leaves_an_item_whose_grasps_both_sweep_a_neighbour_until_they_are_gone():
+    """Sticky notes with a box 1 cm beyond two of its sides: both grasps would push one (layouts_bench layout 25),
+    so a neighbour with a clear grasp goes first though all are as tall and sticky is first in the list; once that
+    one is gone, sticky's grasp across it is clear."""
+    scene = [boxed("sticky_notes", (0.06, 0.06, 0.10), (0.5, 0.0)), boxed("soap2", (0.05, 0.05, 0.10), (0.565, 0.0)),
+             boxed("eraser", (0.05, 0.05, 0.10), (0.5, 0.065))]
+    items = [PickItem("sticky_notes", "red"), PickItem("soap2", "red"), PickItem("eraser", "red")]
+    session = PickSession(1, items, DROPBOXES)
+    asked = []
+    while not session.finished:
+        req = session.next_request([d for d in scene if d.label not in asked])     # a picked one is gone
+        asked.append(req.object_name)
+        session.record(req, True, "")
+    assert asked == ["soap2", "sticky_notes", "eraser"]
+    assert picked_order(PickSession(1, items, DROPBOXES, order="pick_list"), scene) == [i.name for i in items]
+    alone = PickSession(1, items[:1], DROPBOXES)                      # crowded but nothing else pending: still asked
+    assert alone.next_request(scene).object_name == "sticky_notes"

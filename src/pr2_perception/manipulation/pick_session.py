@@ -13,10 +13,12 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
+from . import grasp as G
 from .pick_place import Detection, PickPlaceRequestData, make_yaml_dict, plan_pick_place
 
 ORDERS = ("tallest_first", "pick_list")
 HEIGHT_STEP_M = 0.02     # heights this close count as one (cluster noise): the pick list's order decides
+CROWDED_MIN_POINTS = 10  # a grasp sweeping this many of a neighbour's points pushes it (layouts_bench layout 25: 88)
 
 
 @dataclass
@@ -56,12 +58,14 @@ class PickSession:
     def next_request(self, detections: List[Detection]) -> Optional[PickPlaceRequestData]:
         """The request for the first pending item these detections include, or None (nothing pending is seen).
         Items not tried yet go first; then those whose pick failed (what blocked them may have gone since: a
-        neighbour picked, the object nudged), least tried first. Among those, order "tallest_first" takes the
-        tallest detection (its points' z extent, in HEIGHT_STEP_M steps: its own height, on a table or a
-        shelf), then pick-list order; "pick_list" only the latter. Tallest first packs a box as first-fit
-        decreasing does: a tall item needs the box's floor and room for the arm round it, a flat one fits on
-        top of others, and the last snack box or book for a filling box was what had been left on the table
-        (bench/layouts_bench.py)."""
+        neighbour picked, the object nudged), least tried first. Among those, order "tallest_first" leaves
+        crowded items (every grasp of its cluster would sweep a neighbour's points: grasp.grasp_crowding) until
+        the others, then takes the tallest detection (its points' z extent, in HEIGHT_STEP_M steps: its own
+        height, on a table or a shelf), then pick-list order; "pick_list" only the latter. Tallest first packs a
+        box as first-fit decreasing does: a tall item needs the box's floor and room for the arm round it, a flat
+        one fits on top of others, and the last snack box or book for a filling box was what had been left on
+        the table (bench/layouts_bench.py). A crowded item's neighbours picked first leave it a clear grasp: the
+        sticky notes taken first pushed both neighbours 2-3 cm (layouts_bench layout 25)."""
         pending = sorted(self.pending, key=lambda i: self.items[i.name].attempts)   # stable: pick-list order
         if not pending:
             return None
@@ -70,8 +74,11 @@ class PickSession:
         if not plan.requests:
             return None
         order = {i.name: k for k, i in enumerate(pending)}
-        heights = _heights(detections) if self.order == "tallest_first" else {}
-        return min(plan.requests, key=lambda r: (self.items[r.object_name].attempts,
+        if self.order == "pick_list":
+            heights, crowded = {}, {}
+        else:
+            heights, crowded = _heights(detections), _crowded(detections, {r.object_name for r in plan.requests})
+        return min(plan.requests, key=lambda r: (self.items[r.object_name].attempts, crowded.get(r.object_name, False),
                                                  -heights.get(r.object_name, 0), order[r.object_name]))
 
     def record(self, request: PickPlaceRequestData, success: bool, message: str = ""):
@@ -88,12 +95,31 @@ class PickSession:
         return {"placed": placed, "failed": failed, "never_seen": never}
 
 
+def _xyz_of(detection):
+    points = np.asarray(detection.points, dtype=np.float64)
+    return points.reshape(-1, np.shape(points)[-1])[:, :3]
+
+
+def _crowded(detections, labels):
+    """label -> whether every grasp of each of its detections would sweep CROWDED_MIN_POINTS or more of the other
+    detections' points (grasp.grasp_crowding), for the labels asked about."""
+    xyz = [_xyz_of(d) for d in detections]
+    crowded = {}
+    for k, d in enumerate(detections):
+        if d.label not in labels:
+            continue
+        others = [p for j, p in enumerate(xyz) if j != k]
+        fewest = G.grasp_crowding(xyz[k], np.concatenate(others) if others else np.zeros((0, 3)))
+        crowded[d.label] = crowded.get(d.label, True) and fewest is not None and fewest >= CROWDED_MIN_POINTS
+    return crowded
+
+
 def _heights(detections):
     """label -> the z extent of its detections' finite points (the tallest, for a label seen twice), in
     HEIGHT_STEP_M steps."""
     heights = {}
     for d in detections:
-        z = np.asarray(d.points, dtype=np.float64).reshape(-1, np.shape(d.points)[-1])[:, 2]
+        z = _xyz_of(d)[:, 2]
         z = z[np.isfinite(z)]
         if len(z):
             heights[d.label] = max(heights.get(d.label, -math.inf), round(float(np.ptp(z)) / HEIGHT_STEP_M))
