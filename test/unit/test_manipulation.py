@@ -23,12 +23,13 @@ from pr2_perception.evaluation.outcomes import in_dropbox, knocked_objects  # no
 from pr2_perception.evaluation.scenes import true_surface_centroids  # noqa: E402
 from pr2_perception.manipulation import grasp as G  # noqa: E402
 from pr2_perception.manipulation.collision_map import LOOK_AROUND_YAWS, CollisionMap  # noqa: E402
-from pr2_perception.manipulation.placement import SLOT_RANGE, drop_slots, placed_tops  # noqa: E402
+from pr2_perception.manipulation.placement import SLOT_RANGE, drop_slots, estimate_dropbox, placed_tops  # noqa: E402
 from pr2_perception.perception.pipeline import PerceptionPipeline  # noqa: E402
 from pr2_perception.sim.models import reset_model_pose  # noqa: E402
 from pr2_perception.sim.motion import ArmMover, run_steps  # noqa: E402
 from pr2_perception.sim.pick_place_executor import (  # noqa: E402
-    PickPlaceExecutor, PickPlaceOutcome, PlanCall, _held_span, drive, run_scene,
+    CARRY_CLEARANCE_M, PLACED_TOP_SLACK_M, PickPlaceExecutor, PickPlaceOutcome, PlanCall, _held_span, drive,
+    run_scene,
 )
 from pr2_perception.sim.robot import REST  # noqa: E402
 from pr2_perception.sim.world import Placement, SceneSpec, Simulator  # noqa: E402
@@ -624,6 +625,36 @@ def test_the_release_is_checked_where_the_plan_lets_go(monkeypatch):
             executor.close()
     drop = plan.box.point_at(*plan.slot[:2])
     assert any(not blocked and np.hypot(*np.subtract(xy, drop)) < 0.005 for xy, blocked in checked)  # cm apart
+
+
+def test_a_carry_passes_over_items_let_go_earlier_as_if_they_rested_tilted():
+    """An item let go in a box may rest tilted, its top higher than its height over the floor (a snack box stood
+    1.6 cm higher, and a soap carried over it met it: --course-fixtures layout 29): the held object passes over what
+    the executor remembers with PLACED_TOP_SLACK_M more than CARRY_CLEARANCE_M to spare."""
+    with _alone("soap2", seed=1) as (sim, target, cmap):
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        try:
+            box = estimate_dropbox(executor._homed(cmap), executor._homed(LEFT_BOX))
+            near = -1.0 if box.point_at(0.0, 1.0)[1] > box.centre[1] else 1.0       # the side towards the robot
+            # a row of items standing 7 cm out of the box along its near side: every way in passes over it
+            row = (0.0, near * (box.inner_half_short() - 0.05), box.inner_half_long() - 0.01, 0.035, 0.26)
+            executor._placed[(round(LEFT_BOX[0], 2), round(LEFT_BOX[1], 2))] = [row]
+            perceived, plan = executor._plan_pick("left", executor._homed(target), executor._homed(LEFT_BOX),
+                                                  (executor._homed(sim.capture().points[:, :3]), None),
+                                                  executor._planning_state(), executor._homed(cmap), None, 0, None,
+                                                  None)
+            with executor.planner.at_yaw(plan.carry_yaw), executor.planner.at_torso(plan.torso):
+                tools = np.asarray(executor.planner.tool_positions("left", plan.carry))
+        finally:
+            executor.close()
+    hang = plan.grasp.position[2] - perceived.table_z
+    top = box.inner_floor_z + row[4]
+    along, across = box.to_box_frame(tools[:, :2])
+    # where the held object (a circle round the tool: _held_span) is over the row
+    over = np.hypot(np.clip(np.abs(along - row[0]) - row[2], 0.0, None),
+                    np.clip(np.abs(across - row[1]) - row[3], 0.0, None)) < 0.5 * _held_span(perceived.estimate)
+    assert over.any()
+    assert np.all(tools[over, 2] - hang >= top + CARRY_CLEARANCE_M + PLACED_TOP_SLACK_M - 0.005)
 
 
 def test_the_robot_turns_as_the_arm_leaves_rest_and_as_it_folds_where_that_is_clear():

@@ -65,6 +65,9 @@ MAX_FALL_M = 0.12                # a release from higher (more than two release 
 #                                  no slot lets the item down further,
 MAX_HIGH_RELEASE_PLANS = 6       # and at most this many such plans are made before the best of them is taken
 CARRY_CLEARANCE_M = 0.03         # the held object's bottom at least this far above the rim while carried in
+PLACED_TOP_SLACK_M = 0.02        # ... and above an item let go earlier, whose top may rest higher than its height
+#                                  over the floor: tilted against a wall or another item (a snack box let go upright
+#                                  stood 1.6 cm higher; a soap carried over it met it: --course-fixtures layout 29)
 CARRY_HIT_TOLERANCE = 15       # perceived points a carry route may sweep (stray noise cells) and still count as free
 MAP_HIT_TOLERANCE = 2          # collision-map points (2 cm cells, noise filtered) a held object may sweep
 RELEASE_MARGIN_M = 0.005        # the held object and the opened fingers this far clear of the map at a release
@@ -705,7 +708,7 @@ class PickPlaceExecutor:
         # what earlier releases left standing out of this box, as remembered: the map was made before them (a
         # biscuit box carried at the map's height met a snack box standing 4 cm over the rim, was let go on it and
         # fell onto the robot's base: layouts_bench --course-fixtures layout 47)
-        placed = G.HeightMap(placed_tops(box, self._placed[key]))
+        placed = G.HeightMap(placed_tops(box, self._placed[key]) + (0.0, 0.0, PLACED_TOP_SLACK_M))
         near_box = pts[np.hypot(pts[:, 0] - box.centre[0], pts[:, 1] - box.centre[1]) < box.half_long + 0.2]
         options, turn_ok = [], {}
         for rank, (offset, side, under_top, turned) in enumerate(slots):
