@@ -135,3 +135,13 @@ def test_tallest_first_leaves_an_item_whose_grasps_both_sweep_a_neighbour_until_
     assert picked_order(PickSession(1, items, DROPBOXES, order="pick_list"), scene) == [i.name for i in items]
     alone = PickSession(1, items[:1], DROPBOXES)                      # crowded but nothing else pending: still asked
     assert alone.next_request(scene).object_name == "sticky_notes"
+
+
+def test_detections_without_points_are_ranked_without_them():
+    """A cluster with no points or only two columns (not what the pipeline makes; a user's own detections) has no
+    height and hems nothing in: the request still comes."""
+    glue = standing("glue", 0.63, 0.13, 0.129)
+    odd = [Detection("book", np.zeros((0, 4), np.float32), 0.9), Detection("soap", np.ones((20, 2)), 0.9)]
+    session = PickSession(2, [PickItem("book", "red"), PickItem("glue", "red"), PickItem("soap", "green")],
+                          DROPBOXES)
+    assert session.next_request([*odd, glue]).object_name == "glue"

@@ -96,8 +96,11 @@ class PickSession:
 
 
 def _xyz_of(detection):
+    """A detection's points as (N,3) (none when they are not points: fewer than three columns)."""
     points = np.asarray(detection.points, dtype=np.float64)
-    return points.reshape(-1, np.shape(points)[-1])[:, :3]
+    if points.ndim == 0 or points.shape[-1] < 3:
+        return np.zeros((0, 3))
+    return points.reshape(-1, points.shape[-1])[:, :3]
 
 
 def _crowded(detections, labels):
