@@ -931,6 +931,43 @@ def test_an_object_that_hangs_from_one_finger_when_it_touches_is_let_go_there():
         _arm_home(sim, "right")
 
 
+def test_an_object_that_tilts_off_one_finger_only_as_it_touches_something_high_is_not_let_go_there():
+    """The unknown plate again, and a grip that reads as one finger on the biscuit box only while the arm is where
+    it touched (the box tilting in the jaws as it meets the plate's top; a biscuit box on a book did that and,
+    let go there, slid onto the rim): backed up, both fingers hold it, so it is not let go standing out of the box
+    but tried in other slots and put back, as with a firm grip."""
+    with _alone("biscuits", seed=2) as (sim, target, cmap):
+        start = sim.object_states()["biscuits"].position
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        box = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX).box
+        _unknown_plate(sim, box)
+        touch, hold = executor._touch_monitor, executor._holding
+        touched_z = []
+
+        def touch_monitor(arm):
+            monitor = touch(arm)
+
+            def touched():
+                why = monitor()
+                if why:
+                    touched_z.append(executor.robot.tool_pose(arm).position[2])
+                return why
+            return touched
+
+        def holding(arm, opening=None):
+            near = touched_z and executor.robot.tool_pose(arm).position[2] < touched_z[-1] + 0.01
+            return False if near else hold(arm, opening)
+        executor._touch_monitor, executor._holding = touch_monitor, holding
+        try:
+            out = executor.execute("biscuits", "right", target, RIGHT_BOX, cmap)
+        finally:
+            executor.close()
+        assert touched_z and not out.success and out.failure == "box full" and "put back" in out.message, out.message
+        end = sim.object_states()["biscuits"]
+        assert np.hypot(*np.subtract(end.position[:2], start[:2])) < 0.03 and end.aabb_min[2] < 0.63
+        _arm_home(sim, "right")
+
+
 def test_an_object_the_box_has_no_room_for_is_put_back():
     """A plate the executor does not know of fills the box 13 cm above its floor: every slot tried, the biscuit box
     touches down on it with its middle above the rim; it is put back where it was picked, the pick fails as

@@ -1091,23 +1091,15 @@ class PickPlaceExecutor:
         layouts_bench layout 26 a snack box came down on a book fallen over into its slot, and fell out): that is
         remembered, the arm goes back up and another slot is planned (up to MAX_RELEASE_SLOTS in all); when none
         lets it down, the object is put back where it was picked (_put_back) and the pick fails. Otherwise, and
-        when only one finger still touches it (it is no longer held between them), the object is let go where it
-        touched. Returns (the plan released by, the way back up from where the arm is)."""
+        when only one finger still touches it once back up (it is no longer held between them), the object is let
+        go where it touched. Returns (the plan released by, the way back up from where the arm is)."""
         height = perceived.estimate.height
         hang = plan.grasp.position[2] - perceived.table_z
         carried = [(plan.carry, plan.torso, plan.carry_yaw, plan.torso_first)]
         while True:
             touched = yield from self._follow(arm, plan.lower, self.release_speed, monitor=self._touch_monitor(arm))
-            here = self.robot.arm_joint_values(arm)
-            k = int(np.argmin([np.max(np.abs(np.subtract(q, here))) for q in plan.lower]))
-            up = [here] + plan.lower[:k + 1][::-1]
+            up = self._way_up(arm, plan.lower)
             if not touched:
-                return plan, up
-            if not self._holding(arm):
-                # only one finger on it: the object has turned out of the grip and hangs from a jaw (a biscuit
-                # box held by its top, --course-fixtures layout 7). Carried on to another slot it had fallen
-                # outside the box; over the box, it is let go here
-                self.log.info("%s arm: the object hangs from one finger over the box; letting go here", arm)
                 return plan, up
             bottom = self.robot.tool_pose(arm).position[2] - hang
             if bottom <= plan.support_z + RELEASE_GAP_M + TOUCH_SLACK_M or bottom + 0.5 * height <= plan.box.rim_z:
@@ -1117,8 +1109,18 @@ class PickPlaceExecutor:
             self.log.info("%s arm: the object touched something %.2f m above the box's floor, where it should have "
                           "come to rest %.2f m above it", arm, bottom - plan.box.inner_floor_z,
                           plan.support_z - plan.box.inner_floor_z)
-            self._placed[plan.box_key].append(plan.slot[:4] + (bottom - plan.box.inner_floor_z,))
             yield from self._follow(arm, up, self.release_speed)
+            if not self._holding(arm):
+                # still only one finger on it, clear of what it touched: the object has turned out of the grip and
+                # hangs from a jaw (a biscuit box held by its top, --course-fixtures layout 7). Carried on to
+                # another slot it had fallen outside the box; over the box, it is let go where it touched. One
+                # finger off it at the touch alone is the object tilting in the jaws as it meets something: let go
+                # there, a biscuit box on a book's top slid onto the rim (layouts_bench layout 10)
+                self.log.info("%s arm: the object hangs from one finger over the box; letting go where it touched",
+                              arm)
+                yield from self._follow(arm, up[::-1], self.release_speed, monitor=self._touch_monitor(arm))
+                return plan, self._way_up(arm, plan.lower)
+            self._placed[plan.box_key].append(plan.slot[:4] + (bottom - plan.box.inner_floor_z,))
             new = None
             if len(carried) < MAX_RELEASE_SLOTS:
                 new = yield PlanCall(self._timed_at_least, out, REPLAN_BUDGET_S, self._plan_release_again, arm,
@@ -1136,6 +1138,13 @@ class PickPlaceExecutor:
                 raise _Abort(f"dropped the object while carrying it to another slot ({lost})", "dropped")
             plan = new
             carried.append((plan.carry, plan.torso, plan.carry_yaw, plan.torso_first))
+
+    def _way_up(self, arm, lower):
+        """From where the arm is on its way down `lower` back up it: the arm's joints, then the waypoints of
+        `lower` from the nearest one up."""
+        here = self.robot.arm_joint_values(arm)
+        k = int(np.argmin([np.max(np.abs(np.subtract(q, here))) for q in lower]))
+        return [here] + lower[:k + 1][::-1]
 
     def _put_back(self, out, arm, carried, plan):
         """From over the box back the way the object came (each carry in `carried` reversed, the torso and the
