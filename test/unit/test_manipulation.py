@@ -899,6 +899,23 @@ def test_an_object_that_touches_down_on_something_unknown_goes_to_another_slot()
         _arm_home(sim, "right")
 
 
+def _record_touches(executor):
+    """Wraps the executor's touch monitor: the list it returns gets the tool's height at each touch reported."""
+    touch, touched_z = executor._touch_monitor, []
+
+    def touch_monitor(arm):
+        monitor = touch(arm)
+
+        def touched():
+            why = monitor()
+            if why:
+                touched_z.append(executor.robot.tool_pose(arm).position[2])
+            return why
+        return touched
+    executor._touch_monitor = touch_monitor
+    return touched_z
+
+
 def test_an_object_that_hangs_from_one_finger_when_it_touches_is_let_go_there():
     """The unknown plate of the test below, and a grip that has failed by the time the biscuit box touches it (the
     fingers' contacts read as one finger on it: what a box held by its top and turned in the jaws gives): it is
@@ -907,24 +924,13 @@ def test_an_object_that_hangs_from_one_finger_when_it_touches_is_let_go_there():
         executor = PickPlaceExecutor(sim, planning_budget_s=None)
         box = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX).box
         _unknown_plate(sim, box)
-        touch, hold = executor._touch_monitor, executor._holding
-        failed = []
-
-        def touch_monitor(arm):
-            monitor = touch(arm)
-
-            def touched():
-                why = monitor()
-                failed.append(bool(why))
-                return why
-            return touched
-        executor._touch_monitor = touch_monitor
-        executor._holding = lambda arm, opening=None: False if any(failed) else hold(arm, opening)
+        hold, touched_z = executor._holding, _record_touches(executor)
+        executor._holding = lambda arm, opening=None: False if touched_z else hold(arm, opening)
         try:
             out = executor.execute("biscuits", "right", target, RIGHT_BOX, cmap)
         finally:
             executor.close()
-        assert any(failed) and "put back" not in out.message and not out.dropped, out.message
+        assert touched_z and "put back" not in out.message and not out.dropped, out.message
         assert len(executor._placed[(round(RIGHT_BOX[0], 2), round(RIGHT_BOX[1], 2))]) == 1   # no other slot
         end = sim.object_states()["biscuits"]
         assert box.contains_xy(end.position[:2])
@@ -941,23 +947,12 @@ def test_an_object_that_tilts_off_one_finger_only_as_it_touches_something_high_i
         executor = PickPlaceExecutor(sim, planning_budget_s=None)
         box = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX).box
         _unknown_plate(sim, box)
-        touch, hold = executor._touch_monitor, executor._holding
-        touched_z = []
-
-        def touch_monitor(arm):
-            monitor = touch(arm)
-
-            def touched():
-                why = monitor()
-                if why:
-                    touched_z.append(executor.robot.tool_pose(arm).position[2])
-                return why
-            return touched
+        hold, touched_z = executor._holding, _record_touches(executor)
 
         def holding(arm, opening=None):
             near = touched_z and executor.robot.tool_pose(arm).position[2] < touched_z[-1] + 0.01
             return False if near else hold(arm, opening)
-        executor._touch_monitor, executor._holding = touch_monitor, holding
+        executor._holding = holding
         try:
             out = executor.execute("biscuits", "right", target, RIGHT_BOX, cmap)
         finally:
