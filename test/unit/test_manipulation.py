@@ -28,8 +28,8 @@ from pr2_perception.perception.pipeline import PerceptionPipeline  # noqa: E402
 from pr2_perception.sim.models import reset_model_pose  # noqa: E402
 from pr2_perception.sim.motion import ArmMover, run_steps  # noqa: E402
 from pr2_perception.sim.pick_place_executor import (  # noqa: E402
-    CARRY_CLEARANCE_M, PLACED_TOP_SLACK_M, PickPlaceExecutor, PickPlaceOutcome, PlanCall, _held_span, drive,
-    run_scene,
+    CARRY_CLEARANCE_M, PLACED_TOP_SLACK_M, UNWEDGE_ROLL_RAD, PickPlaceExecutor, PickPlaceOutcome, PlanCall,
+    _held_span, drive, run_scene,
 )
 from pr2_perception.sim.robot import REST  # noqa: E402
 from pr2_perception.sim.world import Placement, SceneSpec, Simulator  # noqa: E402
@@ -961,6 +961,29 @@ def test_an_object_that_tilts_off_one_finger_only_as_it_touches_something_high_i
         end = sim.object_states()["biscuits"]
         assert np.hypot(*np.subtract(end.position[:2], start[:2])) < 0.03 and end.aabb_min[2] < 0.63
         _arm_home(sim, "right")
+
+
+def test_an_object_the_fingers_still_hold_at_the_top_of_the_release_is_let_go_lower_with_a_wider_roll():
+    """Fingers that stay where they closed on the object through open_gripper's own rolls (a glue bottle wedged on a
+    pad's edge: layouts_bench layout 89), all the way up the release: the arm goes back down, opens fully with the
+    wrist rolled UNWEDGE_ROLL_RAD both ways, and the object is left in the box, not carried home."""
+    with _alone("soap2", seed=1) as (sim, target, cmap):
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        real_open, wide = executor.mover.open_gripper, []
+
+        def wedged(arm, opening, max_s=1.0, roll_rad=0.2, always_roll=False):
+            if roll_rad < UNWEDGE_ROLL_RAD:
+                yield from executor.mover.wait(max_s)
+                return executor.robot.gripper_opening(arm)
+            wide.append(opening)
+            return (yield from real_open(arm, opening, max_s=max_s, roll_rad=roll_rad, always_roll=always_roll))
+        executor.mover.open_gripper = wedged
+        try:
+            out = executor.execute("soap2", "left", target, LEFT_BOX, cmap)
+        finally:
+            executor.close()
+        assert wide and out.success and not out.dropped, out.message
+        _arm_home(sim, "left")
 
 
 def test_an_object_the_box_has_no_room_for_is_put_back():

@@ -96,6 +96,8 @@ IDLE_ARM_VOXEL_GIVE_M = 0.01     # how far the tucked arm may go into the map's 
 # inside the wall's voxels: the torso lifts this much more when that keeps an item from being let go high.
 RELEASE_TORSO_EXTRA_M = 0.05
 HOLD_MIN_OPENING_M = 0.003       # fingers closed further than this hold nothing
+UNWEDGE_ROLL_RAD = 0.6           # the wrist roll for an object still held at the top of the release (motion's
+#                                  own 0.2 rad had not freed a wedged glue bottle)
 RELEASED_GAP_M = 0.008           # fingers opened this much wider than they held the object have let it go
 TOUCH_LOAD_N = 1.0               # the fingers pushed up this hard: the held object rests on something
 STUCK_LOAD_N = 0.5               # ... pulled down this hard, rising after letting go: it still hangs on them
@@ -1057,6 +1059,16 @@ class PickPlaceExecutor:
             nxt = min(k + 2, len(up) - 1)
             yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + up[k + 1:nxt + 1], self.release_speed)
             k = nxt
+        if not free and opened < release - 0.004 and self._holding(arm, opened):
+            # held between the fingers all the way up: a glue bottle wedged on a pad's edge (39 N on it) kept the
+            # fingers where they had closed, through every 0.2 rad roll, rose with them and, carried home, fell
+            # onto the base (layouts_bench layout 89). Back down to where it was first let go, the fingers fully
+            # open, the wrist rolled UNWEDGE_ROLL_RAD both ways (that freed the bottle)
+            self.log.info("%s arm: the fingers still hold the object over the box; back down, opening fully", arm)
+            yield from self._follow(arm, [self.robot.arm_joint_values(arm)] + up[:k][::-1], self.release_speed,
+                                    monitor=self._touch_monitor(arm))
+            up, k, release = self._way_up(arm, plan.lower), 0, 2 * G.FINGER_TRAVEL
+            yield from self.mover.open_gripper(arm, release, max_s=0.8, always_roll=True, roll_rad=UNWEDGE_ROLL_RAD)
         yield from self.mover.wait(0.2)
         yield from self._rise_letting_go(arm, up, k, release)
         out.phases["release"] = self.sim.sim_time_s - t
