@@ -74,6 +74,23 @@ def test_surroundings_over_the_table_count_only_from_the_latest_recognition():
     assert near((0.7, -0.1, 0.7)) == 0 and near((0.0, 0.7, 0.61)) > 0
 
 
+def test_surroundings_in_a_hole_of_the_latest_table_are_dropped_too():
+    """Where an object stood, and in the shadow of the one in front of it, the latest look shows no table: a snack
+    box seen looking around, picked since, must not stay there (10 cm from the nearest table point seen). What
+    stands beside the table (a side table's dropbox) stays."""
+    cmap = CollisionMap()
+    rec = recognition()
+    x, y = np.meshgrid(np.arange(0.33, 0.87, 0.005), np.arange(-0.45, 0.45, 0.005))
+    hole = (np.abs(x - 0.65) < 0.1) & (np.abs(y - 0.05) < 0.1)
+    rec.pipeline.table = np.column_stack([x[~hole], y[~hole], np.full((~hole).sum(), 0.61),
+                                          np.zeros((~hole).sum())])
+    cmap.set_scene(rec)
+    cmap.add_surroundings(np.vstack([blob((0.65, 0.05, 0.75), n=2000), blob((0.0, 0.7, 0.7), n=2000, seed=1)]))
+    pts = cmap.without("soap")
+    near = lambda c: (np.linalg.norm(pts[:, :3] - np.array(c), axis=1) < 0.05).sum()  # noqa: E731
+    assert near((0.65, 0.05, 0.75)) == 0 and near((0.0, 0.7, 0.7)) > 0
+
+
 def test_look_around_yaws_face_both_side_tables():
     assert len(LOOK_AROUND_YAWS) == 2 and LOOK_AROUND_YAWS[0] > 0 > LOOK_AROUND_YAWS[1]
 

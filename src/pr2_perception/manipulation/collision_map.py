@@ -4,6 +4,7 @@ it). Everything in it comes from the head camera; the planner knows nothing else
 from typing import Dict, List, Tuple
 
 import numpy as np
+from scipy import ndimage
 
 _EMPTY = np.empty((0, 4), dtype=np.float32)
 
@@ -108,20 +109,36 @@ class CollisionMap:
         return np.vstack(parts) if parts else _EMPTY
 
     def _surroundings_off_table(self):
-        """The surroundings minus what stands over a table a look has seen since: over each look's table, above
-        its top (the median height of that look's table points)."""
+        """The surroundings minus what stands over a table a look has seen since: over each look's table top
+        (table_cells: where objects stand and in their shadows too), above its top (the median height of that
+        look's table points)."""
         sur = self.surroundings
         if not len(sur):
             return sur
-        leaf = self.leaf_size_m
-        sur_cells = np.floor(sur[:, :2] / leaf).astype(np.int64)
+        sur_cells = np.floor(sur[:, :2] / self.leaf_size_m).astype(np.int64)
         stale = np.zeros(len(sur), dtype=bool)
         for table, _ in self._seen.values():
             if not len(table):
                 continue
-            cells = np.floor(table[:, :2] / leaf).astype(np.int64)
-            near = {(int(i) + di, int(j) + dj) for i, j in np.unique(cells, axis=0) for di in (-1, 0, 1)
-                    for dj in (-1, 0, 1)}
-            over = np.fromiter(((int(i), int(j)) in near for i, j in sur_cells), dtype=bool, count=len(sur))
-            stale |= over & (sur[:, 2] > float(np.median(table[:, 2])) + leaf / 2)
+            origin, occupied = table_cells(table, self.leaf_size_m)
+            ij = sur_cells - origin
+            inside = np.all((ij >= 0) & (ij < occupied.shape), axis=1)
+            over = np.zeros(len(sur), dtype=bool)
+            over[inside] = occupied[ij[inside, 0], ij[inside, 1]]
+            stale |= over & (sur[:, 2] > float(np.median(table[:, 2])) + self.leaf_size_m / 2)
         return sur[~stale]
+
+
+def table_cells(table_points, leaf_size_m):
+    """(origin cell, occupancy grid) of a table top seen from above: the cells its points fall in, the holes they
+    enclose filled, grown by one cell. The camera sees no table under an object nor in the shadow a tall one casts
+    behind it, and the latest look is what counts there: a snack box seen while the robot looked around, picked
+    since, had stayed in the map in the shadow of a soap in front of it (no table seen within a cell of it), and
+    the arms had no way down to the soap (layouts_bench --course-fixtures layout 64)."""
+    cells = np.floor(np.asarray(table_points)[:, :2] / leaf_size_m).astype(np.int64)
+    origin = cells.min(axis=0) - 1
+    ij = cells - origin
+    occupied = np.zeros(tuple(ij.max(axis=0) + 2), dtype=bool)
+    occupied[ij[:, 0], ij[:, 1]] = True
+    occupied = ndimage.binary_fill_holes(occupied)
+    return origin, ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool))
