@@ -835,6 +835,32 @@ def test_an_object_lost_in_the_lift_is_a_grasp_that_did_not_hold():
         _arm_home(sim, "left")
 
 
+def test_a_retry_grasp_that_would_push_a_neighbour_is_not_tried():
+    """soap2 with a soap 1.9 cm off its side: the first grasp's fingers come down clear of it, the other grasp's on
+    it. When the first closes on nothing (here: the fingers are told so), the pick fails as a grasp failure, for the
+    session to try again later, instead of pushing the soap with the other grasp; the arm goes home."""
+    spec = dataclasses.replace(SceneSpec.load(1), objects=(
+        Placement(name="soap2", model="soap2", position=(0.46, 0.22, 0.6125), yaw=0.0),
+        Placement(name="soap", model="soap", position=(0.46, 0.095, 0.61), yaw=0.0)))
+    with Simulator(seed=0) as sim:
+        sim.load_scene(spec)
+        truth = true_surface_centroids(sim, sim.object_names())
+        cmap = perceived_map(sim, truth["soap2"])
+        before = sim.object_states()["soap"].position
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        closes = []
+        executor._holding = lambda arm, opening: bool(closes.append(opening)) and False
+        try:
+            out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX, cmap)
+        finally:
+            executor.close()
+        assert not out.success and out.failure == "grasp" and not out.grasped
+        assert "the other grasp would push a neighbour" in out.message, out.message
+        assert len(closes) == 1 and out.attempts == 1
+        assert np.hypot(*np.subtract(sim.object_states()["soap"].position[:2], before[:2])) < 0.005
+        _arm_home(sim, "left")
+
+
 def test_a_held_objects_sweep_reaches_its_corners():
     """A snack box's footprint (0.122 x 0.161 m) held with the tool over its middle: a point 1 mm inside a corner is
     in the sweep of half its span round the tool, not of half its length (which had let it push a book aside)."""

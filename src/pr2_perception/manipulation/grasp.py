@@ -45,6 +45,7 @@ WIDE_TOP_X = 0.055                 # wide grasp: the object's top 5 mm below the
 TIP_ABOVE_TABLE_M = 0.012          # lowest the fingertips may go
 MIN_WIDE_SQUEEZE_M = 0.006         # a wide grasp needs the object this much wider than the closed jaws
 MAX_NARROW_WIDTH_M = 0.078         # up to this width the narrow pads grip (0.092 - 2 x 7 mm clearance)
+CROWDED_MIN_POINTS = 10            # a grasp sweeping this many neighbour points pushes it (layouts_bench layout 25: 88)
 
 
 # Gripper pointing straight down: the tool frame's +x (approach axis) along world -z.

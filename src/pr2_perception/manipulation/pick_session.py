@@ -18,7 +18,6 @@ from .pick_place import Detection, PickPlaceRequestData, make_yaml_dict, plan_pi
 
 ORDERS = ("tallest_first", "pick_list")
 HEIGHT_STEP_M = 0.02     # heights this close count as one (cluster noise): the pick list's order decides
-CROWDED_MIN_POINTS = 10  # a grasp sweeping this many of a neighbour's points pushes it (layouts_bench layout 25: 88)
 
 
 @dataclass
@@ -104,7 +103,7 @@ def _xyz_of(detection):
 
 
 def _crowded(detections, labels):
-    """label -> whether every grasp of each of its detections would sweep CROWDED_MIN_POINTS or more of the other
+    """label -> whether every grasp of each of its detections would sweep G.CROWDED_MIN_POINTS or more of the other
     detections' points (grasp.grasp_crowding), for the labels asked about."""
     xyz = [_xyz_of(d) for d in detections]
     crowded = {}
@@ -113,7 +112,7 @@ def _crowded(detections, labels):
             continue
         others = [p for j, p in enumerate(xyz) if j != k]
         fewest = G.grasp_crowding(xyz[k], np.concatenate(others) if others else np.zeros((0, 3)))
-        crowded[d.label] = crowded.get(d.label, True) and fewest is not None and fewest >= CROWDED_MIN_POINTS
+        crowded[d.label] = crowded.get(d.label, True) and fewest is not None and fewest >= G.CROWDED_MIN_POINTS
     return crowded
 
 

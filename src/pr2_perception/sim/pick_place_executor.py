@@ -1009,6 +1009,13 @@ class PickPlaceExecutor:
             if isinstance(retry, _Abort):
                 raise _Abort(f"nothing grasped at the pick position ({why}), and no other grasp: {retry}", "grasp")
             _, plan = retry
+            if plan.grasp.collisions >= G.CROWDED_MIN_POINTS:
+                # the grasp left would push a neighbour: the first one having closed on nothing, a second grasp
+                # whose jaws came down on soap2 (113 of its points in their way) slipped in the lift and knocked it
+                # over (layouts_bench layout 73). The session tries the item again later, its neighbours perhaps
+                # picked by then, as it holds back a crowded item
+                raise _Abort(f"nothing grasped at the pick position ({why}), and the other grasp would push a "
+                             f"neighbour ({plan.grasp.collisions} of its points in the open fingers' way)", "grasp")
             t = self.sim.sim_time_s
         out.grasped = True
         held = self._held_body(arm)                       # evaluation: which body it is
