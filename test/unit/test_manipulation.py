@@ -29,7 +29,7 @@ from pr2_perception.sim.models import reset_model_pose  # noqa: E402
 from pr2_perception.sim.motion import ArmMover, run_steps  # noqa: E402
 from pr2_perception.sim.pick_place_executor import (  # noqa: E402
     CARRY_CLEARANCE_M, PLACED_TOP_SLACK_M, UNWEDGE_ROLL_RAD, PickPlaceExecutor, PickPlaceOutcome, PlanCall,
-    _held_span, drive, run_scene,
+    _Abort, _held_span, drive, run_scene,
 )
 from pr2_perception.sim.robot import REST  # noqa: E402
 from pr2_perception.sim.world import Placement, SceneSpec, Simulator  # noqa: E402
@@ -835,15 +835,66 @@ def test_an_object_lost_in_the_lift_is_a_grasp_that_did_not_hold():
         _arm_home(sim, "left")
 
 
-def test_a_retry_grasp_that_would_push_a_neighbour_is_not_tried():
-    """soap2 with a soap 1.9 cm off its side: the first grasp's fingers come down clear of it, the other grasp's on
-    it. When the first closes on nothing (here: the fingers are told so), the pick fails as a grasp failure, for the
-    session to try again later, instead of pushing the soap with the other grasp; the arm goes home."""
-    spec = dataclasses.replace(SceneSpec.load(1), objects=(
-        Placement(name="soap2", model="soap2", position=(0.46, 0.22, 0.6125), yaw=0.0),
-        Placement(name="soap", model="soap", position=(0.46, 0.095, 0.61), yaw=0.0)))
+# soap2 with a soap 1.9 cm off its side: one grasp's fingers come down clear of the soap, the other's on it
+SOAP2_BESIDE_SOAP = (Placement(name="soap2", model="soap2", position=(0.46, 0.22, 0.6125), yaw=0.0),
+                     Placement(name="soap", model="soap", position=(0.46, 0.095, 0.61), yaw=0.0))
+
+
+def _planned_grasps(executor, fails):
+    """Record the grasps the executor plans motions for; those `fails` picks fail as having no motion."""
+    planned, plan_motion = [], executor._plan_motion
+
+    def recording(arm, grasp, *args, **kwargs):
+        planned.append(grasp)
+        if fails(grasp):
+            raise _Abort("no collision-free motion (told so)", "no path")
+        return plan_motion(arm, grasp, *args, **kwargs)
+    executor._plan_motion = recording
+    return planned
+
+
+def test_a_grasp_that_would_push_a_neighbour_is_not_planned_when_a_clear_one_has_no_motion():
+    """The clear grasp having no motion (here: told so), the pick fails with that reason, for the session to try
+    again once the neighbour is gone, instead of bringing the other grasp's jaws down on the soap."""
     with Simulator(seed=0) as sim:
-        sim.load_scene(spec)
+        sim.load_scene(dataclasses.replace(SceneSpec.load(1), objects=SOAP2_BESIDE_SOAP))
+        truth = true_surface_centroids(sim, sim.object_names())
+        cmap = perceived_map(sim, truth["soap2"])
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        planned = _planned_grasps(executor, lambda grasp: grasp.collisions == 0)
+        try:
+            out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX, cmap)
+        finally:
+            executor.close()
+        assert not out.success and out.failure == "no path" and not out.grasped
+        assert "the other grasp would push a neighbour" in out.message, out.message
+        assert [g.collisions for g in planned] == [0]
+        _arm_home(sim, "left")
+
+
+def test_a_retry_after_a_skipped_grasp_goes_on_to_the_next_one():
+    """The first grasp without a motion, the second tried closes on nothing: the retry does not try the second
+    again (no grasp is left)."""
+    with _alone("soap2", seed=0) as (sim, target, cmap):
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        first = []
+        planned = _planned_grasps(executor, lambda grasp: not first and not first.append(grasp))
+        closes = []
+        executor._holding = lambda arm, opening: bool(closes.append(opening)) and False
+        try:
+            out = executor.execute("soap2", "left", target, LEFT_BOX, cmap)
+        finally:
+            executor.close()
+        assert not out.success and out.failure == "grasp", out.message
+        assert len(planned) == 2 and planned[0] is not planned[1] and len(closes) == 1
+        _arm_home(sim, "left")
+
+
+def test_a_retry_grasp_that_would_push_a_neighbour_is_not_tried():
+    """When the clear grasp closes on nothing (here: the fingers are told so), the pick fails as a grasp failure,
+    for the session to try again later, instead of pushing the soap with the other grasp; the arm goes home."""
+    with Simulator(seed=0) as sim:
+        sim.load_scene(dataclasses.replace(SceneSpec.load(1), objects=SOAP2_BESIDE_SOAP))
         truth = true_surface_centroids(sim, sim.object_names())
         cmap = perceived_map(sim, truth["soap2"])
         before = sim.object_states()["soap"].position

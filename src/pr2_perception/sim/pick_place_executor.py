@@ -166,6 +166,12 @@ class _Abort(Exception):
         self.failure = failure
 
 
+def _worst(failures):
+    """The failure to report of a pick's grasps: "unreachable" before "no path" before the rest."""
+    order = ["unreachable", "no path"]
+    return min(failures, key=lambda e: order.index(e.failure) if e.failure in order else len(order))
+
+
 @dataclass
 class _Perceived:
     table_z: float
@@ -377,6 +383,13 @@ class PickPlaceExecutor:
                          "unreachable")
         failures = []
         for grasp in perceived.grasps[attempt:]:
+            if failures and grasp.collisions >= G.CROWDED_MIN_POINTS:
+                # a grasp sweeping fewer of the neighbours' points has no motion: the item waits for its neighbours
+                # to go rather than have the jaws come down on one (with the clear grasp of the sticky notes out of
+                # reach, the other's finger landed on soap2 and pushed it over: layouts_bench layout 73)
+                worst = _worst(failures)
+                raise _Abort(f"{worst}; the other grasp would push a neighbour ({grasp.collisions} of its points in "
+                             "the open fingers' way)", worst.failure)
             self.planner.check_deadline("choosing a grasp")
             try:
                 return perceived, self._plan_motion(arm, grasp, perceived, box, state, unfold)
@@ -384,9 +397,7 @@ class PickPlaceExecutor:
                 failures.append(exc)
                 if unfold is not None:
                     break
-        worst = min(failures, key=lambda e: ["unreachable", "no path"].index(e.failure)
-                    if e.failure in ("unreachable", "no path") else 2)
-        raise worst
+        raise _worst(failures)
 
     def _plan_motion(self, arm, plan, perceived, box, state, unfold=None):
         """Every joint path of the pick, planned before anything moves; raises _Abort when there is none. With
@@ -977,6 +988,7 @@ class PickPlaceExecutor:
         attempt = 0
         while True:
             out.grasp, out.attempts = plan.grasp, attempt + 1
+            used = next(k for k, g in enumerate(perceived.grasps) if g is plan.grasp)
             if plan.open_in_transit:
                 self.robot.command_gripper(arm, plan.grasp.opening)
             # over the object along the planned path (high above the table: the way down to it starts as high as
@@ -999,21 +1011,21 @@ class PickPlaceExecutor:
             yield from self.mover.gripper(arm, plan.grasp.opening, max_s=0.5)
             yield from self._follow(arm, plan.lift, self.lift_speed)
             attempt += 1
-            if attempt >= min(MAX_GRASP_ATTEMPTS, len(perceived.grasps)):
+            if attempt >= MAX_GRASP_ATTEMPTS or used + 1 >= len(perceived.grasps):
                 raise _Abort(f"nothing grasped at the pick position ({why}; {attempt} grasps tried)", "grasp")
-            self.log.info("%s arm: nothing grasped (%s); trying grasp %d of %d", arm, why, attempt + 1,
+            self.log.info("%s arm: nothing grasped (%s); trying grasp %d of %d", arm, why, used + 2,
                           len(perceived.grasps))
+            # the next grasp after the one that closed on nothing (the first plan may have skipped some)
             retry = yield PlanCall(self._timed, out, self._plan_pick, arm, pick, place, None,
-                                   self._planning_state(), self._map_points, None, attempt, perceived,
+                                   self._planning_state(), self._map_points, None, used + 1, perceived,
                                    plan.unfold)
             if isinstance(retry, _Abort):
                 raise _Abort(f"nothing grasped at the pick position ({why}), and no other grasp: {retry}", "grasp")
             _, plan = retry
             if plan.grasp.collisions >= G.CROWDED_MIN_POINTS:
-                # the grasp left would push a neighbour: the first one having closed on nothing, a second grasp
-                # whose jaws came down on soap2 (113 of its points in their way) slipped in the lift and knocked it
-                # over (layouts_bench layout 73). The session tries the item again later, its neighbours perhaps
-                # picked by then, as it holds back a crowded item
+                # the grasp left would push a neighbour (the sticky notes' jaws, with 113 of soap2's points in their
+                # way, came down on it and pushed it over: layouts_bench layout 73). The session tries the item
+                # again later, its neighbours perhaps picked by then, as it holds back a crowded item
                 raise _Abort(f"nothing grasped at the pick position ({why}), and the other grasp would push a "
                              f"neighbour ({plan.grasp.collisions} of its points in the open fingers' way)", "grasp")
             t = self.sim.sim_time_s
