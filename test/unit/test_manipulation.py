@@ -560,9 +560,9 @@ def _unknown_plate(sim, box, height_m=0.13):
     _unseen_block(sim, (box.inner_half_long() - 0.005, 0.28, half_z), (*box.centre, box.floor_z + half_z))
 
 
-def _execute_once(sim, name, arm, target, place, cmap, **kwargs):
-    """One pick by an executor of its own (tests do not time the planner), closed after."""
-    executor = PickPlaceExecutor(sim, planning_budget_s=None)
+def _execute_once(sim, name, arm, target, place, cmap, executor=None, **kwargs):
+    """One pick by `executor` or one of its own (tests do not time the planner), closed after."""
+    executor = executor or PickPlaceExecutor(sim, planning_budget_s=None)
     try:
         return executor.execute(name, arm, target, place, cmap, **kwargs)
     finally:
@@ -835,9 +835,24 @@ def test_an_object_lost_in_the_lift_is_a_grasp_that_did_not_hold():
         _arm_home(sim, "left")
 
 
-# soap2 with a soap 1.9 cm off its side: one grasp's fingers come down clear of the soap, the other's on it
-SOAP2_BESIDE_SOAP = (Placement(name="soap2", model="soap2", position=(0.46, 0.22, 0.6125), yaw=0.0),
-                     Placement(name="soap", model="soap", position=(0.46, 0.095, 0.61), yaw=0.0))
+@contextlib.contextmanager
+def _soap2_beside_soap():
+    """soap2 with a soap 1.9 cm off its side: one grasp's fingers come down clear of the soap, the other's on it.
+    (the simulator, soap2's true surface centroid, the collision map)"""
+    spec = dataclasses.replace(SceneSpec.load(1), objects=(
+        Placement(name="soap2", model="soap2", position=(0.46, 0.22, 0.6125), yaw=0.0),
+        Placement(name="soap", model="soap", position=(0.46, 0.095, 0.61), yaw=0.0)))
+    with Simulator(seed=0) as sim:
+        sim.load_scene(spec)
+        truth = true_surface_centroids(sim, sim.object_names())
+        yield sim, tuple(truth["soap2"]), perceived_map(sim, truth["soap2"])
+
+
+def _never_holding(executor):
+    """Every close of the fingers reads as holding nothing; the openings they closed to, as they come."""
+    closes = []
+    executor._holding = lambda arm, opening: bool(closes.append(opening)) and False
+    return closes
 
 
 def _planned_grasps(executor, fails):
@@ -856,16 +871,10 @@ def _planned_grasps(executor, fails):
 def test_a_grasp_that_would_push_a_neighbour_is_not_planned_when_a_clear_one_has_no_motion():
     """The clear grasp having no motion (here: told so), the pick fails with that reason, for the session to try
     again once the neighbour is gone, instead of bringing the other grasp's jaws down on the soap."""
-    with Simulator(seed=0) as sim:
-        sim.load_scene(dataclasses.replace(SceneSpec.load(1), objects=SOAP2_BESIDE_SOAP))
-        truth = true_surface_centroids(sim, sim.object_names())
-        cmap = perceived_map(sim, truth["soap2"])
+    with _soap2_beside_soap() as (sim, target, cmap):
         executor = PickPlaceExecutor(sim, planning_budget_s=None)
         planned = _planned_grasps(executor, lambda grasp: grasp.collisions == 0)
-        try:
-            out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX, cmap)
-        finally:
-            executor.close()
+        out = _execute_once(sim, "soap2", "left", target, LEFT_BOX, cmap, executor=executor)
         assert not out.success and out.failure == "no path" and not out.grasped
         assert "the other grasp would push a neighbour" in out.message, out.message
         assert [g.collisions for g in planned] == [0]
@@ -879,12 +888,8 @@ def test_a_retry_after_a_skipped_grasp_goes_on_to_the_next_one():
         executor = PickPlaceExecutor(sim, planning_budget_s=None)
         first = []
         planned = _planned_grasps(executor, lambda grasp: not first and not first.append(grasp))
-        closes = []
-        executor._holding = lambda arm, opening: bool(closes.append(opening)) and False
-        try:
-            out = executor.execute("soap2", "left", target, LEFT_BOX, cmap)
-        finally:
-            executor.close()
+        closes = _never_holding(executor)
+        out = _execute_once(sim, "soap2", "left", target, LEFT_BOX, cmap, executor=executor)
         assert not out.success and out.failure == "grasp", out.message
         assert len(planned) == 2 and planned[0] is not planned[1] and len(closes) == 1
         _arm_home(sim, "left")
@@ -893,18 +898,11 @@ def test_a_retry_after_a_skipped_grasp_goes_on_to_the_next_one():
 def test_a_retry_grasp_that_would_push_a_neighbour_is_not_tried():
     """When the clear grasp closes on nothing (here: the fingers are told so), the pick fails as a grasp failure,
     for the session to try again later, instead of pushing the soap with the other grasp; the arm goes home."""
-    with Simulator(seed=0) as sim:
-        sim.load_scene(dataclasses.replace(SceneSpec.load(1), objects=SOAP2_BESIDE_SOAP))
-        truth = true_surface_centroids(sim, sim.object_names())
-        cmap = perceived_map(sim, truth["soap2"])
+    with _soap2_beside_soap() as (sim, target, cmap):
         before = sim.object_states()["soap"].position
         executor = PickPlaceExecutor(sim, planning_budget_s=None)
-        closes = []
-        executor._holding = lambda arm, opening: bool(closes.append(opening)) and False
-        try:
-            out = executor.execute("soap2", "left", tuple(truth["soap2"]), LEFT_BOX, cmap)
-        finally:
-            executor.close()
+        closes = _never_holding(executor)
+        out = _execute_once(sim, "soap2", "left", target, LEFT_BOX, cmap, executor=executor)
         assert not out.success and out.failure == "grasp" and not out.grasped
         assert "the other grasp would push a neighbour" in out.message, out.message
         assert len(closes) == 1 and out.attempts == 1
@@ -1055,10 +1053,7 @@ def test_an_object_the_fingers_still_hold_at_the_top_of_the_release_is_let_go_lo
             wide.append(opening)
             return (yield from real_open(arm, opening, max_s=max_s, roll_rad=roll_rad, always_roll=always_roll))
         executor.mover.open_gripper = wedged
-        try:
-            out = executor.execute("soap2", "left", target, LEFT_BOX, cmap)
-        finally:
-            executor.close()
+        out = _execute_once(sim, "soap2", "left", target, LEFT_BOX, cmap, executor=executor)
         assert wide and out.success and not out.dropped, out.message
         _arm_home(sim, "left")
 
