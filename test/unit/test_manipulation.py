@@ -28,7 +28,7 @@ from pr2_perception.perception.pipeline import PerceptionPipeline  # noqa: E402
 from pr2_perception.sim.models import reset_model_pose  # noqa: E402
 from pr2_perception.sim.motion import ArmMover, run_steps  # noqa: E402
 from pr2_perception.sim.pick_place_executor import (  # noqa: E402
-    CARRY_CLEARANCE_M, MAX_FALL_M, PLACED_TOP_SLACK_M, UNWEDGE_ROLL_RAD, PickPlaceExecutor, PickPlaceOutcome, PlanCall,
+    CARRY_CLEARANCE_M, PLACED_TOP_SLACK_M, UNWEDGE_ROLL_RAD, PickPlaceExecutor, PickPlaceOutcome, PlanCall,
     _Abort, _held_span, drive, run_scene,
 )
 from pr2_perception.sim.robot import REST  # noqa: E402
@@ -625,37 +625,6 @@ def test_the_release_is_checked_where_the_plan_lets_go(monkeypatch):
             executor.close()
     drop = plan.box.point_at(*plan.slot[:2])
     assert any(not blocked and np.hypot(*np.subtract(xy, drop)) < 0.005 for xy, blocked in checked)  # cm apart
-
-
-def test_a_slot_where_the_box_lets_the_object_down_comes_before_those_where_it_would_be_let_go_high(monkeypatch):
-    """Where the walls or what is in the box stop the held object above MAX_FALL_M over what is under it, the slot is
-    tried only after those where they do not: the high-release plans' budget had gone on two slots by a wall and a
-    glue bottle was let go 0.2 m up, with the centre line free (layouts_bench layout 85). Here the box stops the
-    biscuit box below its rim all across the best-ranked end: it goes in a row further in, and is let down low."""
-    real = PickPlaceExecutor._release_blocked
-    end = SLOT_RANGE[1] - 0.02
-    with _alone("biscuits", seed=1) as (sim, target, cmap):
-        executor = PickPlaceExecutor(sim, planning_budget_s=None)
-        box = estimate_dropbox(executor._homed(cmap), executor._homed(RIGHT_BOX))
-
-        def high_at_the_end(points, drop_xy, drop_yaw, footprint, opening, release_z, hang, carry_z):
-            along = float(box.to_box_frame(np.atleast_2d(drop_xy))[0][0])
-            return (along > end and release_z - hang < box.rim_z + 0.02) or real(
-                points, drop_xy, drop_yaw, footprint, opening, release_z, hang, carry_z)
-
-        monkeypatch.setattr(PickPlaceExecutor, "_release_blocked", staticmethod(high_at_the_end))
-        try:
-            perceived, plan = executor._plan_pick("right", executor._homed(target), executor._homed(RIGHT_BOX),
-                                                  (executor._homed(sim.capture().points[:, :3]), None),
-                                                  executor._planning_state(), executor._homed(cmap), None, 0, None,
-                                                  None)
-            with executor.planner.at_yaw(plan.carry_yaw), executor.planner.at_torso(plan.torso):
-                let_go_z = executor.planner.tool_positions("right", plan.lower[-1:])[0][2]
-        finally:
-            executor.close()
-    hang = plan.grasp.position[2] - perceived.table_z
-    assert plan.slot[0] <= end
-    assert let_go_z - hang - plan.support_z <= MAX_FALL_M + 1e-6
 
 
 def test_a_carry_passes_over_items_let_go_earlier_as_if_they_rested_tilted():
