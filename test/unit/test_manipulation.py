@@ -28,7 +28,7 @@ from pr2_perception.perception.pipeline import PerceptionPipeline  # noqa: E402
 from pr2_perception.sim.models import reset_model_pose  # noqa: E402
 from pr2_perception.sim.motion import ArmMover, run_steps  # noqa: E402
 from pr2_perception.sim.pick_place_executor import (  # noqa: E402
-    CARRY_CLEARANCE_M, PLACED_TOP_SLACK_M, UNWEDGE_ROLL_RAD, PickPlaceExecutor, PickPlaceOutcome, PlanCall,
+    CARRY_CLEARANCE_M, MAX_FALL_M, PLACED_TOP_SLACK_M, UNWEDGE_ROLL_RAD, PickPlaceExecutor, PickPlaceOutcome, PlanCall,
     _Abort, _held_span, drive, run_scene,
 )
 from pr2_perception.sim.robot import REST  # noqa: E402
@@ -536,12 +536,15 @@ def test_a_slot_beyond_the_reach_from_where_the_robot_stands_is_reached_turned()
 
 
 @contextlib.contextmanager
-def _alone(name, seed):
-    """Scene 1 with only `name` on the table: (the simulator, its true surface centroid, the collision map)."""
+def _alone(name, seed, model=None):
+    """Scene 1 with only `name` on the table (or `model` in its place): (the simulator, its true surface centroid,
+    the collision map)."""
     spec = SceneSpec.load(1)
-    spec = dataclasses.replace(spec, objects=tuple(o for o in spec.objects if o.name == name))
+    objects = [o for o in spec.objects if o.name == name]
+    if model:
+        objects, name = [dataclasses.replace(o, name=model, model=model) for o in objects], model
     with Simulator(seed=seed) as sim:
-        sim.load_scene(spec)
+        sim.load_scene(dataclasses.replace(spec, objects=tuple(objects)))
         truth = true_surface_centroids(sim, sim.object_names())
         yield sim, tuple(truth[name]), perceived_map(sim, truth[name])
 
@@ -625,6 +628,41 @@ def test_the_release_is_checked_where_the_plan_lets_go(monkeypatch):
             executor.close()
     drop = plan.box.point_at(*plan.slot[:2])
     assert any(not blocked and np.hypot(*np.subtract(xy, drop)) < 0.005 for xy, blocked in checked)  # cm apart
+
+
+@pytest.mark.parametrize("model, slender", [("glue", True), (None, False)])
+def test_a_slender_item_goes_first_where_the_box_lets_it_down(monkeypatch, model, slender):
+    """Where the walls or what is in the box stop a slender item (it tips when let go high) above MAX_FALL_M over
+    what is under it, the slot is tried only after those where they do not: the high-release plans' budget had gone
+    on two slots by a wall and a glue bottle was let go 0.2 m up and tipped onto a book, with the centre line free
+    (layouts_bench layout 85). Any other item keeps the best slot and is let go high there: let down low a slot
+    further on, soaps and a biscuit box met earlier items not where remembered (layouts 5, 17, 24). Here the box
+    stops the held item below its rim all across the best end: a glue bottle, and a biscuit box, in scene 1's biscuit
+    box's place."""
+    real = PickPlaceExecutor._release_blocked
+    end = SLOT_RANGE[1] - 0.02
+    with _alone("biscuits", seed=1, model=model) as (sim, target, cmap):
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        box = estimate_dropbox(executor._homed(cmap), executor._homed(RIGHT_BOX))
+
+        def high_at_the_end(points, drop_xy, drop_yaw, footprint, opening, release_z, hang, carry_z):
+            along = float(box.to_box_frame(np.atleast_2d(drop_xy))[0][0])
+            return (along > end and release_z - hang < box.rim_z + 0.02) or real(
+                points, drop_xy, drop_yaw, footprint, opening, release_z, hang, carry_z)
+
+        monkeypatch.setattr(PickPlaceExecutor, "_release_blocked", staticmethod(high_at_the_end))
+        try:
+            perceived, plan = executor._plan_pick("right", executor._homed(target), executor._homed(RIGHT_BOX),
+                                                  (executor._homed(sim.capture().points[:, :3]), None),
+                                                  executor._planning_state(), executor._homed(cmap), None, 0, None,
+                                                  None)
+            with executor.planner.at_yaw(plan.carry_yaw), executor.planner.at_torso(plan.torso):
+                let_go_z = executor.planner.tool_positions("right", plan.lower[-1:])[0][2]
+        finally:
+            executor.close()
+    fall = let_go_z - plan.grasp.position[2] + perceived.table_z - plan.support_z
+    assert (plan.slot[0] <= end) == slender
+    assert (fall <= MAX_FALL_M + 1e-6) == slender
 
 
 def test_a_carry_passes_over_items_let_go_earlier_as_if_they_rested_tilted():

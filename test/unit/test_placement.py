@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from pr2_perception.manipulation.placement import (RIM_MARGIN_M, SLENDER_RATIO, SLOT_RANGE, TIP_ROOM_FRACTION,
-                                                   DropboxEstimate, drop_slots, estimate_dropbox, placed_tops)
+                                                   DropboxEstimate, drop_slots, estimate_dropbox, is_slender,
+                                                   placed_tops)
 
 PLACE = (0.0, 0.71, 0.605)
 
@@ -171,3 +172,12 @@ def test_drop_slots_never_offer_a_slot_on_what_reaches_the_rim():
     # both ends full to the rim: no room at all
     assert drop_slots([(-0.1, 0.0, 0.1, 0.06, 0.233), (0.1, 0.0, 0.1, 0.06, 0.2)], 0.09, 0.05, (-0.2, 0.2), 0.2,
                       0.06) == []
+
+
+def test_only_an_item_far_taller_than_its_narrow_side_is_slender():
+    """A glue bottle (0.043 x 0.054 x 0.129 m) tips as it lands; a standing book (0.093 x 0.098 x 0.204) and a snack
+    box (0.125 x 0.164 x 0.233) do not count as slender (reference.md sizes)."""
+    assert is_slender(0.0215, 0.027, 0.129)
+    assert not is_slender(0.0465, 0.049, 0.204)
+    assert not is_slender(0.0625, 0.082, 0.233)
+    assert is_slender(0.05, 0.2, SLENDER_RATIO * 0.1) and not is_slender(0.05, 0.2, SLENDER_RATIO * 0.1 - 1e-3)

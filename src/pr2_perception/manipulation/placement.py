@@ -27,6 +27,11 @@ OUT_OF_BOX_COST = 100.0
 RIM_MARGIN_M = 0.01
 
 
+def is_slender(half_along, half_across, height_m):
+    """Whether an item of this footprint (half sides) and height tips as it lands (SLENDER_RATIO)."""
+    return height_m >= SLENDER_RATIO * 2 * min(half_along, half_across)
+
+
 def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m=0.19,
                step_m=0.01, clearance_m=0.03, wall_margin_m=0.02, min_apart_m=0.0, turnable=False, reach_first=None,
                height_m=0.0, in_box_only=False):
@@ -52,9 +57,8 @@ def drop_slots(placed, half_along, half_across, slot_range, half_interior, half_
     quarter turn round (its footprint half_across x half_along). min_apart_m > 0 keeps only offsets that far from
     every better one the same way round (distinct places to try). Returns [(along, across, top of what is under it,
     above the box's floor, turned a quarter turn)]."""
-    narrow = 2 * min(half_along, half_across)
-    if height_m >= SLENDER_RATIO * narrow:
-        clearance_m = max(clearance_m, TIP_ROOM_FRACTION * (height_m - narrow))
+    if is_slender(half_along, half_across, height_m):
+        clearance_m = max(clearance_m, TIP_ROOM_FRACTION * (height_m - 2 * min(half_along, half_across)))
     grids = [_slot_grid(placed, half_along, half_across, slot_range, half_interior, half_interior_across, depth_m,
                         step_m, clearance_m, wall_margin_m, height_m)]
     if turnable:

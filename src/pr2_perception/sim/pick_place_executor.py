@@ -52,7 +52,7 @@ import pybullet as p
 from ..evaluation.outcomes import in_dropbox, knocked_objects
 from ..manipulation import grasp as G
 from ..manipulation.collision_map import thin
-from ..manipulation.placement import SLOT_RANGE, drop_slots, estimate_dropbox, placed_tops
+from ..manipulation.placement import SLOT_RANGE, drop_slots, estimate_dropbox, is_slender, placed_tops
 from ..perception.views import to_heading_frame
 from .motion import ARM_CAPSULES, ArmMover, ArmPlanner, PlanningTimeout, densify, interpolate_poses, polar_route
 from .planning_world import PlanningWorld
@@ -723,7 +723,8 @@ class PickPlaceExecutor:
         # fell onto the robot's base: layouts_bench --course-fixtures layout 47)
         placed = G.HeightMap(placed_tops(box, self._placed[key]) + (0.0, 0.0, PLACED_TOP_SLACK_M))
         near_box = pts[np.hypot(pts[:, 0] - box.centre[0], pts[:, 1] - box.centre[1]) < box.half_long + 0.2]
-        options, turn_ok = [], {}
+        options, turn_ok, box_lets_down = [], {}, {}
+        slender = is_slender(*footprint, height)
         for rank, (offset, side, under_top, turned) in enumerate(slots):
             drop = box.point_at(offset, side)
             for carry_yaw in ((0.0, turn) if (offset, side, under_top, turned) in near else (turn,)):
@@ -739,11 +740,24 @@ class PickPlaceExecutor:
                 for xy, route_length in shapes:
                     top = max(self._heights.sweep_top(xy[:-1], radius), placed.sweep_top(xy[:-1], radius))
                     carry_z = max(start[2], box.rim_z + CARRY_CLEARANCE_M + hang, top + CARRY_CLEARANCE_M + hang)
+                    key = (offset, side, turned, carry_yaw, round(carry_z, 3))
+                    if key not in box_lets_down:
+                        box_lets_down[key] = not slender or any(
+                            not self._release_blocked(near_box, drop, drop_yaw, footprint, opening, z, hang, carry_z)
+                            for drop_yaw in _drop_yaws(turned, along_box, across_box, yaw + carry_yaw - pick_yaw)
+                            for z in _release_heights(box, under_top, hang, carry_z)
+                            if z - hang - (box.inner_floor_z + under_top) <= MAX_FALL_M)
                     for extra in (0.0, RELEASE_TORSO_EXTRA_M):
-                        options.append(((rank, carry_yaw != 0.0, extra, round(carry_z, 2), route_length),
+                        options.append(((not box_lets_down[key], rank, carry_yaw != 0.0, extra, round(carry_z, 2),
+                                         route_length),
                                         (offset, side, turned), under_top, carry_yaw, extra, start, xy, carry_z,
                                         turn_ok[carry_yaw]))
-        # the best slot, no turn, the torso no higher than the carry needs, the lowest carry, the shortest
+        # a slender item (it tips when let go high) first where the box lets it down low enough (the walls and what
+        # is in the box, not the arm: the high-release plans' budget had gone on two slots by a wall, where the open
+        # fingers met it, and a glue bottle was let go 0.2 m up and tipped onto a book, with slots free on the centre
+        # line: layouts_bench layout 85; for every item, a soap let down low a slot further on met an earlier item
+        # not where remembered, where the high release at the best slot had landed: layouts 5, 17, 24); then the
+        # best slot, no turn, the torso no higher than the carry needs, the lowest carry, the shortest
         options.sort(key=lambda o: o[0])
         tries, torso_ok, reach, out_of_reach, best_high = defaultdict(int), {}, {}, set(), None
         let_go_high = set()                              # slots (and base yaws) already planned with a high release
@@ -775,11 +789,9 @@ class PickPlaceExecutor:
             path = interpolate_poses(lifted, (lifted[0], lifted[1], carry_z), 0.05) + [
                 (float(x), float(y), carry_z) for x, y in xy[1:]]
             over = path[-1]
-            low = box.inner_floor_z + under_top + RELEASE_GAP_M + hang
-            high = box.rim_z + RELEASE_ABOVE_RIM_M + hang
-            releases = sorted({min(z, carry_z) for z in np.append(np.arange(low, high, 0.05), high)})
+            releases = _release_heights(box, under_top, hang, carry_z)
             grip_yaw = yaw + carry_yaw - pick_yaw          # the gripper's yaw once the base has turned
-            drop_yaws = (along_box, along_box + math.pi) if turned else (across_box, across_box + math.pi, grip_yaw)
+            drop_yaws = _drop_yaws(turned, along_box, across_box, grip_yaw)
             with self.planner.at_yaw(carry_yaw), self.planner.at_torso(torso):
                 for drop_yaw in drop_yaws:
                     if tries[carry_yaw] >= budget:      # a budget each way, so one cannot starve the other
@@ -1530,6 +1542,20 @@ def _rotate_xy(point, yaw):
 
 def _box_key(box):
     return (round(box.centre[0], 2), round(box.centre[1], 2))
+
+
+def _release_heights(box, under_top, hang, carry_z):
+    """Tool heights to let go at over a slot, lowest first: from RELEASE_GAP_M over what is under it (under_top
+    over the box's floor) up to RELEASE_ABOVE_RIM_M over the rim, in 5 cm steps, none above the carry."""
+    low = box.inner_floor_z + under_top + RELEASE_GAP_M + hang
+    high = box.rim_z + RELEASE_ABOVE_RIM_M + hang
+    return sorted({min(z, carry_z) for z in np.append(np.arange(low, high, 0.05), high)})
+
+
+def _drop_yaws(turned, along_box, across_box, grip_yaw):
+    """The gripper's yaws to let go at: a quarter-turned slot with the fingers closing along the box, else across
+    it or as the gripper already is."""
+    return (along_box, along_box + math.pi) if turned else (across_box, across_box + math.pi, grip_yaw)
 
 
 def run_scene(sim, requests: Sequence[Tuple], collision_map, logger=None, executor=None) -> List[PickPlaceOutcome]:
