@@ -555,10 +555,12 @@ def _unseen_block(sim, half_extents, centre):
     p.createMultiBody(0, shape, basePosition=list(centre), physicsClientId=sim.client)
 
 
-def _unknown_plate(sim, box, height_m=0.13):
-    """A plate the map does not show, over the whole of a dropbox (long side along x) height_m above its floor. 12 cm
-    up and short of the box's ends, it had left a biscuit box on it with its middle 1 mm over the rim, and room at the
-    ends: whether the box counted as full came down to the grasp yaw."""
+def _unknown_plate(sim, box, height_m=0.13, over_rim_m=None):
+    """A plate the map does not show, over the whole of a dropbox (long side along x) height_m above its floor (or
+    over_rim_m above its rim). 12 cm up and short of the box's ends, it had left a biscuit box on it with its middle
+    1 mm over the rim, and room at the ends: whether the box counted as full came down to the grasp yaw."""
+    if over_rim_m is not None:
+        height_m = box.rim_z - box.inner_floor_z + over_rim_m
     half_z = (box.inner_floor_z + height_m - box.floor_z) / 2
     _unseen_block(sim, (box.inner_half_long() - 0.005, 0.28, half_z), (*box.centre, box.floor_z + half_z))
 
@@ -1053,13 +1055,13 @@ def test_an_object_that_hangs_from_one_finger_when_it_touches_is_let_go_there():
 def test_an_object_that_tilts_off_one_finger_only_as_it_touches_something_high_is_not_let_go_there():
     """The unknown plate again, and a grip that reads as one finger on the biscuit box only while the arm is where
     it touched (the box tilting in the jaws as it meets the plate's top; a biscuit box on a book did that and,
-    let go there, slid onto the rim): backed up, both fingers hold it, so it is not let go standing out of the box
-    but tried in other slots and put back, as with a firm grip."""
+    let go there, slid onto the rim), the plate 1 cm over the rim: backed up, both fingers hold it, so it is not let
+    go standing out of the box but tried in other slots and put back, as with a firm grip."""
     with _alone("biscuits", seed=2) as (sim, target, cmap):
         start = sim.object_states()["biscuits"].position
         executor = PickPlaceExecutor(sim, planning_budget_s=None)
         box = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX).box
-        _unknown_plate(sim, box)
+        _unknown_plate(sim, box, over_rim_m=0.01)
         hold, touched_z = executor._holding, _record_touches(executor)
 
         def holding(arm, opening=None):
@@ -1097,14 +1099,14 @@ def test_an_object_the_fingers_still_hold_at_the_top_of_the_release_is_let_go_lo
 
 
 def test_an_object_the_box_has_no_room_for_is_put_back():
-    """A plate the executor does not know of fills the box 13 cm above its floor: every slot tried, the biscuit box
-    touches down on it with its middle above the rim; it is put back where it was picked, the pick fails as
-    "box full" (not a drop), and the arm goes home."""
+    """A plate the executor does not know of fills the box 1 cm over its rim: every slot tried, the biscuit box
+    touches down on it above the rim; it is put back where it was picked, the pick fails as "box full" (not a
+    drop), and the arm goes home."""
     with _alone("biscuits", seed=2) as (sim, target, cmap):
         start = sim.object_states()["biscuits"].position
         executor = PickPlaceExecutor(sim, planning_budget_s=None)
         box = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX).box
-        _unknown_plate(sim, box)
+        _unknown_plate(sim, box, over_rim_m=0.01)
         try:
             out = executor.execute("biscuits", "right", target, RIGHT_BOX, cmap)
         finally:
@@ -1114,6 +1116,26 @@ def test_an_object_the_box_has_no_room_for_is_put_back():
         end = sim.object_states()["biscuits"]
         assert np.hypot(*np.subtract(end.position[:2], start[:2])) < 0.03 and end.aabb_min[2] < 0.63
         assert out.knocked == []
+        _arm_home(sim, "right")
+
+
+def test_an_object_that_touches_down_below_the_rim_in_every_slot_is_let_go_there_not_put_back():
+    """The unknown plate 2 cm under the rim: the biscuit box touches down on it with its middle above the rim in
+    every slot tried, but its bottom is inside the box's walls, so the last time it is let go there (a soap carried
+    back from such a box slipped out of the jaws on the way: --course-fixtures layout 70). It ends in the box."""
+    with _alone("biscuits", seed=2) as (sim, target, cmap):
+        executor = PickPlaceExecutor(sim, planning_budget_s=None)
+        box = _first_plan(executor, sim, cmap, target, "right", RIGHT_BOX).box
+        _unknown_plate(sim, box, over_rim_m=-0.02)
+        touched_z = _record_touches(executor)
+        try:
+            out = executor.execute("biscuits", "right", target, RIGHT_BOX, cmap)
+        finally:
+            executor.close()
+        assert len(touched_z) >= 2 and "put back" not in out.message and not out.dropped, out.message
+        assert out.success, out.message
+        end = sim.object_states()["biscuits"]
+        assert box.contains_xy(end.position[:2]) and end.aabb_min[2] < box.rim_z
         _arm_home(sim, "right")
 
 

@@ -1133,7 +1133,8 @@ class PickPlaceExecutor:
         box holds something the executor's memory of it does not (an item that toppled after it was let go: in
         layouts_bench layout 26 a snack box came down on a book fallen over into its slot, and fell out): that is
         remembered, the arm goes back up and another slot is planned (up to MAX_RELEASE_SLOTS in all); when none
-        lets it down, the object is put back where it was picked (_put_back) and the pick fails. Otherwise, and
+        lets it down, the object is let go where it last touched if its bottom was below the rim there, and
+        otherwise put back where it was picked (_put_back) and the pick fails. Otherwise, and
         when only one finger still touches it once back up (it is no longer held between them), the object is let
         go where it touched. Returns (the plan released by, the way back up from where the arm is)."""
         height = perceived.estimate.height
@@ -1145,10 +1146,11 @@ class PickPlaceExecutor:
             if not touched:
                 return plan, up
             bottom = self.robot.tool_pose(arm).position[2] - hang
+            let_go_here = replace(plan, slot=plan.slot[:4] + (bottom - plan.box.inner_floor_z + height,))
             if bottom <= plan.support_z + RELEASE_GAP_M + TOUCH_SLACK_M or bottom + 0.5 * height <= plan.box.rim_z:
                 self.log.info("%s arm: the object touched down %.2f m above the box's floor; letting go there", arm,
                               bottom - plan.box.inner_floor_z)
-                return replace(plan, slot=plan.slot[:4] + (bottom - plan.box.inner_floor_z + height,)), up
+                return let_go_here, up
             self.log.info("%s arm: the object touched something %.2f m above the box's floor, where it should have "
                           "come to rest %.2f m above it", arm, bottom - plan.box.inner_floor_z,
                           plan.support_z - plan.box.inner_floor_z)
@@ -1168,6 +1170,15 @@ class PickPlaceExecutor:
             if len(carried) < MAX_RELEASE_SLOTS:
                 new = yield PlanCall(self._timed_at_least, out, REPLAN_BUDGET_S, self._plan_release_again, arm,
                                      plan, perceived, self._planning_state())
+            if (isinstance(new, _Abort) or new is None) and bottom < plan.box.rim_z:
+                # no other slot, and what it touched is inside the box's walls: let go there rather than put it
+                # back. A soap pushed up in the jaws by a book standing in the box slipped out of them on the long
+                # way back to the table (--course-fixtures layout 70); its bottom was below the rim, where it
+                # stays in the box
+                self.log.info("%s arm: no other slot; what the object touched is inside the box's walls, %.2f m "
+                              "above its floor: letting go there", arm, bottom - plan.box.inner_floor_z)
+                yield from self._follow(arm, up[::-1], self.release_speed, monitor=self._touch_monitor(arm))
+                return let_go_here, self._way_up(arm, plan.lower)
             if isinstance(new, _Abort) or new is None:
                 yield from self._put_back(out, arm, carried, plan)
                 raise _Abort(f"no slot of the box lets {out.object_name} down without it standing out of the box on "
